@@ -1,0 +1,183 @@
+"""Equations of state P(rho, e): Gruneisen (eqs 14, 15), Tait and linear.
+
+The parameters travel to the Numba kernels as one float64 array ``par`` (see ``EOSParams``).
+
+Reading of Table 1's E. Eqs 14-15 use E as internal energy *per unit reference volume*
+(J/m^3 = Pa), as LS-DYNA's *EOS_GRUNEISEN E0 is; Table 1 prints E = 3.072e5 with the unit J/kg.
+We take the number as the initial E0 per unit volume, 3.072e5 J/m^3, and carry on each
+particle the specific internal energy e (J/kg) of eq 11, with E = rho0 * e (e0 = E0/rho0 =
+307.2 J/kg). At rest (rho = rho0) the EOS then gives a background pressure
+gamma0 * E0 = 0.11 * 3.072e5 = 33.8 kPa. A free surface cannot carry it: the initial state is
+set hydrostatic by inverting the EOS (``invert``), so the surface particles start slightly
+expanded (mu = rho/rho0 - 1 ~ -gamma0 E0 / (rho0 C^2)), and the pressure at depth d is
+rho0 g d whatever E0 is. ``fsi run ... --set gruneisen_e0=0`` removes the background.
+Were 3.072e5 read as J/kg (E0 = rho0 * 3.072e5 = 3.07e8 J/m^3), the background pressure would
+be 33.8 MPa, which no open-surface water column can hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+EOS_NAMES = ("gruneisen", "tait", "linear")
+GRUNEISEN, TAIT, LINEAR = 0, 1, 2
+
+# indices into the parameter array
+P_ID, P_RHO0, P_C, P_GAMMA, P_S1, P_S2, P_S3, P_G0, P_A, P_BG = range(10)
+
+
+@dataclass(frozen=True)
+class EOSParams:
+    """Equation-of-state parameters (SI units).
+
+    Attributes:
+        name: "gruneisen", "tait" or "linear".
+        rho0: reference density rho0, kg/m^3.
+        sound_speed: C, m/s (the intercept of the us-up curve for Gruneisen).
+        tait_gamma: Tait exponent (7 for water).
+        s1, s2, s3: Gruneisen slopes S1..S3 (Table 1: 1.979, 0, 0).
+        gamma0: Gruneisen gamma0 (Table 1: 0.11).
+        a: first-order volume correction to gamma0 (Table 1: 3).
+        background: constant pressure added to the Tait and linear laws, Pa (default 0).
+    """
+
+    name: str = "gruneisen"
+    rho0: float = 1000.0
+    sound_speed: float = 1484.0
+    tait_gamma: float = 7.0
+    s1: float = 1.979
+    s2: float = 0.0
+    s3: float = 0.0
+    gamma0: float = 0.11
+    a: float = 3.0
+    background: float = 0.0
+
+    def __post_init__(self):
+        if self.name not in EOS_NAMES:
+            raise ValueError(f"eos = {self.name!r} is not one of {', '.join(EOS_NAMES)}")
+        if not self.rho0 > 0:
+            raise ValueError(f"rho0 = {self.rho0} must be > 0 kg/m^3")
+        if not self.sound_speed > 0:
+            raise ValueError(f"sound_speed = {self.sound_speed} must be > 0 m/s")
+        if not self.tait_gamma >= 1:
+            raise ValueError(f"tait_gamma = {self.tait_gamma} must be >= 1")
+
+    def array(self) -> np.ndarray:
+        return np.array(
+            [
+                EOS_NAMES.index(self.name),
+                self.rho0,
+                self.sound_speed,
+                self.tait_gamma,
+                self.s1,
+                self.s2,
+                self.s3,
+                self.gamma0,
+                self.a,
+                self.background,
+            ],
+            dtype=np.float64,
+        )
+
+
+@njit(cache=True)
+def pressure_one(rho, e, par):
+    """Pressure in Pa of one particle of density rho (kg/m^3) and specific energy e (J/kg)."""
+    kind = int(par[P_ID])
+    rho0 = par[P_RHO0]
+    c = par[P_C]
+    if kind == LINEAR:
+        return c * c * (rho - rho0) + par[P_BG]
+    if kind == TAIT:
+        g = par[P_GAMMA]
+        b = rho0 * c * c / g
+        return b * ((rho / rho0) ** g - 1.0) + par[P_BG]
+    # Gruneisen; mu = rho/rho0 - 1, E = rho0 * e (energy per unit reference volume)
+    mu = rho / rho0 - 1.0
+    big_e = rho0 * e
+    g0 = par[P_G0]
+    a = par[P_A]
+    if mu > 0.0:  # compression, eq 14
+        num = rho0 * c * c * mu * (1.0 + (1.0 - 0.5 * g0) * mu - 0.5 * a * mu * mu)
+        den = 1.0 - (par[P_S1] - 1.0) * mu - par[P_S2] * mu * mu / (mu + 1.0)
+        den -= par[P_S3] * mu * mu * mu / ((mu + 1.0) * (mu + 1.0))
+        return num / (den * den) + (g0 + a * mu) * big_e
+    # expansion, eq 15
+    return rho0 * c * c * mu + (g0 + a * mu) * big_e
+
+
+@njit(cache=True)
+def sound_speed_one(rho, e, par):
+    """Sound speed sqrt(dP/drho) in m/s, floored at 0.1 C (strong expansion)."""
+    kind = int(par[P_ID])
+    rho0 = par[P_RHO0]
+    c = par[P_C]
+    if kind == LINEAR:
+        return c
+    if kind == TAIT:
+        r = rho / rho0
+        if r < 1e-3:
+            r = 1e-3
+        return c * r ** (0.5 * (par[P_GAMMA] - 1.0))
+    d = 1e-6 * rho0
+    dpdr = (pressure_one(rho + d, e, par) - pressure_one(rho - d, e, par)) / (2.0 * d)
+    cmin2 = 0.01 * c * c
+    if dpdr < cmin2:
+        dpdr = cmin2
+    return np.sqrt(dpdr)
+
+
+@njit(cache=True, parallel=True)
+def pressure_and_sound_speed(rho, e, par, p_out, c_out):
+    """Fill p_out (N,) in Pa and c_out (N,) in m/s from rho (N,) and e (N,)."""
+    for i in prange(rho.shape[0]):
+        p_out[i] = pressure_one(rho[i], e[i], par)
+        c_out[i] = sound_speed_one(rho[i], e[i], par)
+
+
+def pressure(rho, e, params: EOSParams) -> np.ndarray:
+    """Vectorised P(rho, e) in Pa for arrays rho (kg/m^3) and e (J/kg)."""
+    rho = np.ascontiguousarray(np.broadcast_to(rho, np.shape(rho)), dtype=np.float64).ravel()
+    e = np.ascontiguousarray(np.broadcast_to(e, rho.shape), dtype=np.float64)
+    p = np.empty_like(rho)
+    c = np.empty_like(rho)
+    pressure_and_sound_speed(rho, e, params.array(), p, c)
+    return p
+
+
+def sound_speed(rho, e, params: EOSParams) -> np.ndarray:
+    rho = np.ascontiguousarray(rho, dtype=np.float64).ravel()
+    e = np.ascontiguousarray(np.broadcast_to(e, rho.shape), dtype=np.float64)
+    p = np.empty_like(rho)
+    c = np.empty_like(rho)
+    pressure_and_sound_speed(rho, e, params.array(), p, c)
+    return c
+
+
+@njit(cache=True)
+def _invert(p_target, e, par, out):
+    rho0 = par[P_RHO0]
+    for i in range(p_target.shape[0]):
+        r = rho0
+        for _ in range(100):
+            f = pressure_one(r, e[i], par) - p_target[i]
+            cs = sound_speed_one(r, e[i], par)
+            dr = f / (cs * cs)
+            r -= dr
+            if r < 0.05 * rho0:
+                r = 0.05 * rho0
+            if abs(dr) < 1e-13 * rho0:
+                break
+        out[i] = r
+
+
+def invert(p_target, e, params: EOSParams) -> np.ndarray:
+    """Density rho (kg/m^3) with P(rho, e) = p_target (Pa), by Newton iteration."""
+    p_target = np.ascontiguousarray(p_target, dtype=np.float64).ravel()
+    e = np.ascontiguousarray(np.broadcast_to(e, p_target.shape), dtype=np.float64)
+    out = np.empty_like(p_target)
+    _invert(p_target, e, params.array(), out)
+    return out

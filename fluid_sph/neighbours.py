@@ -1,0 +1,201 @@
+"""Cell-linked lists built by counting sort, O(N).
+
+Particles are binned into cubic cells of side ``cell = support / reach`` (``reach`` cells per
+support radius). ``order`` lists particle indices cell by cell, ``cell_start[c]:cell_start[c+1]``
+are the entries of cell c. Cells are numbered ``ix + nx * (iy + ny * iz)`` so that the
+``2 reach + 1`` cells of a row in x are contiguous in ``order``: the gather loop visits
+``(2 reach + 1)^(dim - 1)`` contiguous ranges per particle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+
+@dataclass
+class CellGrid:
+    """Grid geometry: origin (3,) m, cell side m, counts (3,), reach (cells per support)."""
+
+    origin: np.ndarray
+    cell: float
+    counts: np.ndarray
+    reach: int
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.counts[0] * self.counts[1] * self.counts[2])
+
+
+def make_grid(x: np.ndarray, support: float, reach: int = 2, max_cells_per_particle: int = 8):
+    """A grid covering positions x (N, dim) with cells of side support/reach.
+
+    The cell side grows if the bounding box would need more than
+    ``max_cells_per_particle * N`` cells (sparse splashes), keeping memory O(N).
+    """
+    dim = x.shape[1]
+    lo = x.min(axis=0)
+    hi = x.max(axis=0)
+    cell = support / reach
+    n = x.shape[0]
+    while True:
+        counts = np.ones(3, dtype=np.int64)
+        counts[:dim] = np.floor((hi - lo) / cell).astype(np.int64) + 1
+        if counts.prod() <= max(max_cells_per_particle * n, 1000):
+            break
+        cell *= 1.5
+    origin = np.zeros(3)
+    origin[:dim] = lo
+    # a larger cell than support/reach still finds all neighbours: reach is in cells of >= support/reach
+    return CellGrid(origin=origin, cell=float(cell), counts=counts, reach=reach)
+
+
+@njit(cache=True)
+def cell_index(x, origin, cell, counts, out):
+    """Linear cell index of every particle; x (N, dim)."""
+    dim = x.shape[1]
+    inv = 1.0 / cell
+    for i in range(x.shape[0]):
+        ix = int((x[i, 0] - origin[0]) * inv)
+        iy = int((x[i, 1] - origin[1]) * inv)
+        iz = 0
+        if dim == 3:
+            iz = int((x[i, 2] - origin[2]) * inv)
+        ix = min(max(ix, 0), counts[0] - 1)
+        iy = min(max(iy, 0), counts[1] - 1)
+        iz = min(max(iz, 0), counts[2] - 1)
+        out[i] = ix + counts[0] * (iy + counts[1] * iz)
+
+
+@njit(cache=True)
+def counting_sort(keys, n_cells):
+    """Stable counting sort: returns (order (N,), cell_start (n_cells + 1,))."""
+    n = keys.shape[0]
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(n):
+        start[keys[i] + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        k = keys[i]
+        order[fill[k]] = i
+        fill[k] += 1
+    return order, start
+
+
+def build(x: np.ndarray, support: float, reach: int = 2):
+    """Cell list of positions x (N, dim): returns (grid, order, cell_start, keys)."""
+    grid = make_grid(x, support, reach)
+    keys = np.empty(x.shape[0], dtype=np.int64)
+    cell_index(x, grid.origin, grid.cell, grid.counts, keys)
+    order, start = counting_sort(keys, grid.n_cells)
+    return grid, order, start, keys
+
+
+@njit(cache=True, parallel=True)
+def count_neighbours(xs, cell_start, origin, cell, counts, reach, radius):
+    """Number of neighbours within ``radius`` (excluding self) of every particle.
+
+    xs (N, dim) must already be in cell order (xs = x[order]).
+    """
+    n = xs.shape[0]
+    dim = xs.shape[1]
+    r2max = radius * radius
+    inv = 1.0 / cell
+    out = np.zeros(n, dtype=np.int64)
+    nz_reach = reach if dim == 3 else 0
+    for i in prange(n):
+        cx = min(max(int((xs[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
+        cy = min(max(int((xs[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
+        cz = 0
+        if dim == 3:
+            cz = min(max(int((xs[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
+        x0 = max(cx - reach, 0)
+        x1 = min(cx + reach, counts[0] - 1)
+        cnt = 0
+        for dz in range(-nz_reach, nz_reach + 1):
+            z = cz + dz
+            if z < 0 or z >= counts[2]:
+                continue
+            for dy in range(-reach, reach + 1):
+                y = cy + dy
+                if y < 0 or y >= counts[1]:
+                    continue
+                base = counts[0] * (y + counts[1] * z)
+                for j in range(cell_start[base + x0], cell_start[base + x1 + 1]):
+                    if j == i:
+                        continue
+                    r2 = 0.0
+                    for d in range(dim):
+                        t = xs[i, d] - xs[j, d]
+                        r2 += t * t
+                    if r2 < r2max:
+                        cnt += 1
+        out[i] = cnt
+    return out
+
+
+def neighbour_lists_brute(x: np.ndarray, radius: float) -> list[np.ndarray]:
+    """All-pairs reference: sorted neighbour indices within radius (excluding self)."""
+    out = []
+    for i in range(x.shape[0]):
+        d2 = ((x - x[i]) ** 2).sum(axis=1)
+        idx = np.nonzero(d2 < radius * radius)[0]
+        out.append(idx[idx != i])
+    return out
+
+
+@njit(cache=True)
+def _lists(xs, order, cell_start, origin, cell, counts, reach, radius):
+    n = xs.shape[0]
+    dim = xs.shape[1]
+    r2max = radius * radius
+    inv = 1.0 / cell
+    nz_reach = reach if dim == 3 else 0
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    buf = []
+    for i in range(n):
+        cx = min(max(int((xs[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
+        cy = min(max(int((xs[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
+        cz = 0
+        if dim == 3:
+            cz = min(max(int((xs[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
+        x0 = max(cx - reach, 0)
+        x1 = min(cx + reach, counts[0] - 1)
+        cnt = 0
+        for dz in range(-nz_reach, nz_reach + 1):
+            z = cz + dz
+            if z < 0 or z >= counts[2]:
+                continue
+            for dy in range(-reach, reach + 1):
+                y = cy + dy
+                if y < 0 or y >= counts[1]:
+                    continue
+                base = counts[0] * (y + counts[1] * z)
+                for j in range(cell_start[base + x0], cell_start[base + x1 + 1]):
+                    if j == i:
+                        continue
+                    r2 = 0.0
+                    for d in range(dim):
+                        t = xs[i, d] - xs[j, d]
+                        r2 += t * t
+                    if r2 < r2max:
+                        buf.append(order[j])
+                        cnt += 1
+        ptr[i + 1] = ptr[i] + cnt
+    return ptr, np.array(buf, dtype=np.int64)
+
+
+def neighbour_lists(x: np.ndarray, radius: float, reach: int = 2) -> list[np.ndarray]:
+    """Neighbour indices within radius of every particle via the cell list (for tests/tools)."""
+    grid, order, start, _ = build(x, radius, reach)
+    xs = np.ascontiguousarray(x[order])
+    ptr, buf = _lists(xs, order, start, grid.origin, grid.cell, grid.counts, reach, radius)
+    out = [None] * x.shape[0]
+    for k in range(x.shape[0]):
+        out[order[k]] = np.sort(buf[ptr[k] : ptr[k + 1]])
+    return out

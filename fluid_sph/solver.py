@@ -1,0 +1,386 @@
+"""The WCSPH fluid solver: holds the particle state, calls the kernels.
+
+Verbs (what a coupler uses)::
+
+    fluid.compute_rates()      # neighbour search, halo images, EOS, rates at level k
+    fluid.add_forces(f)        # extra forces (N, dim) in N on the local particles (contact)
+    dt = fluid.stable_dt()     # eq 35 candidates (no beta applied)
+    fluid.advance(dt)          # leap-frog to level k+1, then the guards
+
+``step()`` does the four for a fluid on its own, with dt = beta * stable_dt().
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import boundaries, integrator, neighbours
+from .eos import EOSParams, pressure_and_sound_speed
+from .kernels import SUPPORT, kernel_id, sigma
+from .rates import compute_rates
+from .state import FLUID, ParticleState
+
+
+class SimulationUnstable(RuntimeError):
+    """A guard stopped the run. Attributes name what, where and when, and what to try."""
+
+    def __init__(self, step, time, quantity, value, particle, position, suggestion):
+        self.step = step
+        self.time = time
+        self.quantity = quantity
+        self.value = value
+        self.particle = particle
+        self.position = position
+        self.suggestion = suggestion
+        where = "" if particle is None else f", particle id {particle} at x = {position}"
+        super().__init__(
+            f"run stopped at step {step}, t = {time:.6g} s: {quantity} = {value}{where}. "
+            f"Suggestion: {suggestion}"
+        )
+
+
+@dataclass
+class FluidConfig:
+    """Fluid parameters (SI units), validated on construction.
+
+    Attributes:
+        dim: 2 or 3. dp: initial particle spacing, m (> 0).
+        h_factor: lambda of eq 34, h = lambda dp, in [1, 3].
+        kernel: "cubic" (eq 3), "quartic" (eq 4) or "wendland" (eq 5).
+        eos: EOSParams (its sound_speed is C).
+        viscosity: dynamic viscosity mu, Pa s (water 0.0015).
+        alpha: Monaghan artificial viscosity coefficient (0 = off).
+        delta: density-diffusion coefficient (0 = off).
+        gravity: magnitude g, m/s^2, acting along -axis dim-1 (y in 2D, z in 3D).
+        dt_scale: beta of eq 35, in (0, 1].
+        domain_lo, domain_hi: (dim,) box a fluid particle must stay in, m.
+        density_range: allowed rho/rho0 interval.
+        energy_growth: allowed growth of total energy (minus external work), as a fraction of
+            the initial available mechanical energy.
+        dt_collapse: stop when dt < dt_collapse * initial dt.
+        symmetry: symmetry planes.
+        wall_velocity: v(t) -> (dim,) m/s of the moving-wall particles (kind 2).
+        reach: neighbour cells per support radius (1 or 2).
+    """
+
+    dim: int
+    dp: float
+    h_factor: float = 1.2
+    kernel: str = "cubic"
+    eos: EOSParams = field(default_factory=EOSParams)
+    viscosity: float = 0.0015
+    alpha: float = 0.02
+    delta: float = 0.1
+    gravity: float = 9.81
+    dt_scale: float = 0.9
+    domain_lo: np.ndarray | None = None
+    domain_hi: np.ndarray | None = None
+    density_range: tuple[float, float] = (0.5, 2.0)
+    energy_growth: float = 0.05
+    dt_collapse: float = 1e-3
+    symmetry: tuple = ()
+    wall_velocity: Callable[[float], np.ndarray] | None = None
+    reach: int = 2
+
+    def __post_init__(self):
+        check_range("dim", self.dim, (2, 3))
+        if not (math.isfinite(self.dp) and self.dp > 0):
+            raise ValueError(f"dp = {self.dp} m is outside the allowed range (0, inf)")
+        if not (1.0 <= self.h_factor <= 3.0):
+            raise ValueError(
+                f"h_factor (lambda) = {self.h_factor} is outside the allowed range [1, 3] "
+                "(eq 34: lambda cannot be smaller than 1)"
+            )
+        if not (0.0 < self.dt_scale <= 1.0):
+            raise ValueError(
+                f"dt_scale (beta) = {self.dt_scale} is outside the allowed range (0, 1] (eq 35)"
+            )
+        kernel_id(self.kernel)
+        for name in ("viscosity", "alpha", "delta", "gravity"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} = {val} is outside the allowed range [0, inf)")
+        lo, hi = self.density_range
+        if not (0 < lo < 1 < hi):
+            raise ValueError(f"density_range = {self.density_range} must satisfy 0 < lo < 1 < hi")
+        check_range("reach", self.reach, (1, 2))
+
+    @property
+    def h(self) -> float:
+        """Smoothing length h = lambda dp, eq 34 (m)."""
+        return self.h_factor * self.dp
+
+    @property
+    def support(self) -> float:
+        """Kernel support radius, m."""
+        return float(SUPPORT[kernel_id(self.kernel)]) * self.h
+
+    @property
+    def gvec(self) -> np.ndarray:
+        g = np.zeros(3)
+        g[self.dim - 1] = -self.gravity
+        return g
+
+
+def check_range(name, value, allowed):
+    if value not in allowed:
+        raise ValueError(f"{name} = {value!r} is not one of {allowed}")
+
+
+def wall_layers(h_factor: float, kernel: str) -> int:
+    """Layers of wall particles that fill the kernel support (at least two, as the paper)."""
+    return max(2, math.ceil(float(SUPPORT[kernel_id(kernel)]) * h_factor - 1e-9))
+
+
+class FluidSolver:
+    """Weakly-compressible SPH fluid with dynamic boundary particles and symmetry planes."""
+
+    def __init__(self, config: FluidConfig, state: ParticleState):
+        if state.dim != config.dim:
+            raise ValueError(f"state has dim {state.dim} but config.dim = {config.dim}")
+        self.cfg = config
+        self.state = state
+        self.time = 0.0
+        self.step_count = 0
+        self._dt_prev = 0.0  # dt_{k-1/2}; 0 before the first step (eq 16)
+        self._dt0 = None
+        self._eos = config.eos.array()
+        self._kernel = kernel_id(config.kernel)
+        self._wfac = sigma(self._kernel, config.dim) / config.h ** (config.dim + 1)
+        self._v_pred = np.zeros_like(state.x)
+        self._rates_ready = False
+        self._ext_power = 0.0
+        self.external_work = 0.0  # J, work of moving walls and added forces on the fluid
+        self.energy_error_estimate = 0.0  # J, accumulated dt^2/2 sum m|a|^2
+        self.energy = None  # (kinetic, potential, internal) at the last completed level, J
+        self.energy0 = None
+        self.energy_scale = None
+        self.timings = {"search": 0.0, "rates": 0.0, "advance": 0.0}
+        self.rate_evaluations = 0
+        lo = config.domain_lo
+        hi = config.domain_hi
+        if lo is None or hi is None:
+            span = state.x.max(axis=0) - state.x.min(axis=0)
+            lo = state.x.min(axis=0) - span
+            hi = state.x.max(axis=0) + span
+        self.domain_lo = np.asarray(lo, dtype=np.float64)
+        self.domain_hi = np.asarray(hi, dtype=np.float64)
+        rho0 = config.eos.rho0
+        self._rho_lo = config.density_range[0] * rho0
+        self._rho_hi = config.density_range[1] * rho0
+        fl = state.kind == FLUID
+        outside = np.any((state.x[fl] < self.domain_lo) | (state.x[fl] > self.domain_hi), axis=1)
+        if outside.any():
+            k = int(np.nonzero(fl)[0][np.argmax(outside)])
+            raise ValueError(
+                f"fluid particle {k} at {state.x[k]} lies outside the domain "
+                f"[{self.domain_lo}, {self.domain_hi}]"
+            )
+        self.update_eos()
+
+    # -- helpers -----------------------------------------------------------------------
+    @property
+    def n_fluid(self) -> int:
+        return int(np.count_nonzero(self.state.kind == FLUID))
+
+    def update_eos(self):
+        s = self.state
+        pressure_and_sound_speed(s.rho, s.e, self._eos, s.p, s.c)
+
+    def _sort(self):
+        """Keep the local particles in cell order (counting sort, O(N))."""
+        s = self.state
+        grid = neighbours.make_grid(s.x, self.cfg.support, self.cfg.reach)
+        keys = np.empty(s.n, dtype=np.int64)
+        neighbours.cell_index(s.x, grid.origin, grid.cell, grid.counts, keys)
+        order, _ = neighbours.counting_sort(keys, grid.n_cells)
+        s.permute(order)
+        self._v_pred = np.ascontiguousarray(self._v_pred[order])
+
+    # -- verbs ---------------------------------------------------------------------------
+    def compute_rates(self) -> None:
+        """Rates at level k into state.acc, state.drho, state.de.
+
+        The velocity in the rates is the forward estimate of the half-step velocity,
+        v~ = v^{k-1/2} + dt_{k-1/2} a^{k-1} (see fluid_sph.integrator).
+        """
+        cfg = self.cfg
+        s = self.state
+        t0 = _time.perf_counter()
+        self._sort()
+        integrator.predict_velocity(s.v, s.acc, s.kind, self._dt_prev, self._v_pred)
+        self.update_eos()
+        n = s.n
+        if cfg.symmetry:
+            src, xg, vg = boundaries.mirror_ghosts(s.x, self._v_pred, cfg.symmetry, cfg.support)
+        else:
+            src = np.zeros(0, dtype=np.int64)
+        if src.size:
+            x = np.concatenate([s.x, xg])
+            v = np.concatenate([self._v_pred, vg])
+            idx = np.concatenate([np.arange(n), src])
+        else:
+            x, v, idx = s.x, self._v_pred, None
+        grid = neighbours.make_grid(x, cfg.support, cfg.reach)
+        keys = np.empty(x.shape[0], dtype=np.int64)
+        neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
+        order, start = neighbours.counting_sort(keys, grid.n_cells)
+        src_idx = order if idx is None else idx[order]
+        active = order < n
+        xs = np.ascontiguousarray(x[order])
+        vs = np.ascontiguousarray(v[order])
+        ms = s.m[src_idx]
+        rhos = s.rho[src_idx]
+        pr2s = s.p[src_idx] / (rhos * rhos)
+        cs = s.c[src_idx]
+        kinds = s.kind[src_idx]
+        t1 = _time.perf_counter()
+        acc = np.empty_like(xs)
+        drho = np.empty(xs.shape[0])
+        de = np.empty(xs.shape[0])
+        compute_rates(
+            xs, vs, ms, rhos, pr2s, cs, kinds, active, start, grid.origin, grid.cell,
+            grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
+            cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0,
+            cfg.eos.sound_speed, acc, drho, de,
+        )  # fmt: skip
+        loc = order[active]
+        s.acc[loc] = acc[active]
+        s.drho[loc] = drho[active]
+        s.de[loc] = de[active]
+        t2 = _time.perf_counter()
+        self.timings["search"] += t1 - t0
+        self.timings["rates"] += t2 - t1
+        self.rate_evaluations += 1
+        self._ext_power = 0.0
+        self._rates_ready = True
+
+    @property
+    def velocity_k(self) -> np.ndarray:
+        """Velocity (N, dim) at which the last rates were evaluated, m/s."""
+        return self._v_pred
+
+    def add_forces(self, forces: np.ndarray) -> None:
+        """Add forces (N, dim) in N to the fluid particles' accelerations (a += f / m)."""
+        s = self.state
+        fl = s.kind == FLUID
+        s.acc[fl] += forces[fl] / s.m[fl, None]
+        self._ext_power += float(np.sum(forces[fl] * self._v_pred[fl]))
+
+    def stable_dt(self) -> float:
+        """min of the eq 35 candidates at level k (no beta), s.
+
+        Acoustic 0.25 h / max(c + |v|), viscous 0.125 h^2 rho0 / mu, body force
+        0.25 sqrt(h / max|a|) (Morris et al. 1997).
+        """
+        cfg = self.cfg
+        s = self.state
+        cmax, amax = integrator.step_limits(self._v_pred, s.acc, s.c, s.kind)
+        h = cfg.h
+        dt = 0.25 * h / max(cmax, 1e-30)
+        if cfg.viscosity > 0:
+            dt = min(dt, 0.125 * h * h * cfg.eos.rho0 / cfg.viscosity)
+        if amax > 0:
+            dt = min(dt, 0.25 * math.sqrt(h / amax))
+        return dt
+
+    def advance(self, dt: float) -> None:
+        """Leap-frog from level k to k+1 (eqs 16-20) with step dt (s), then the guards."""
+        if not self._rates_ready:
+            raise RuntimeError("advance() called before compute_rates()")
+        cfg = self.cfg
+        s = self.state
+        t0 = _time.perf_counter()
+        wall_v = np.zeros(cfg.dim)
+        if cfg.wall_velocity is not None:
+            wall_v = np.asarray(cfg.wall_velocity(self.time + 0.5 * dt), dtype=np.float64)
+        if self._dt0 is None:
+            self._dt0 = dt
+        ke, pe, ue, pw, ma2 = integrator.leapfrog(
+            s.x, s.v, s.rho, s.e, s.m, s.acc, s.drho, s.de, s.kind,
+            self._dt_prev, dt, wall_v, cfg.gvec,
+        )  # fmt: skip
+        # energy at level k, external work up to level k
+        self.energy = (ke, pe, ue)
+        if self.energy0 is None:
+            self.energy0 = self.energy
+            fl = s.kind == FLUID
+            zmin = self.domain_lo[cfg.dim - 1]
+            avail = ke + float(np.sum(s.m[fl] * cfg.gravity * (s.x[fl, cfg.dim - 1] - zmin)))
+            self.energy_scale = max(avail, 1e-12)
+        self.external_work += 0.5 * (self._dt_prev + dt) * (pw + self._ext_power)
+        # first-order energy mismatch of the scheme: the rates see a velocity ~dt/2 a ahead of
+        # v^k, so each step books about dt^2/2 sum m |a|^2 of energy error
+        self.energy_error_estimate += 0.5 * dt * dt * ma2
+        if cfg.symmetry:
+            boundaries.reflect(s.x, s.v, cfg.symmetry)
+        self._dt_prev = dt
+        self.time += dt
+        self.step_count += 1
+        self._rates_ready = False
+        self.timings["advance"] += _time.perf_counter() - t0
+        self._guard(dt)
+
+    def step(self) -> float:
+        """One step of the fluid on its own; returns the dt taken (s)."""
+        self.compute_rates()
+        dt = self.cfg.dt_scale * self.stable_dt()
+        self.advance(dt)
+        return dt
+
+    # -- guards --------------------------------------------------------------------------
+    def total_energy(self) -> float:
+        ke, pe, ue = self.energy
+        return ke + pe + ue
+
+    def _guard(self, dt: float) -> None:
+        s = self.state
+        i, code = integrator.check(
+            s.x, s.v, s.rho, s.kind, self._rho_lo, self._rho_hi, self.domain_lo, self.domain_hi
+        )
+        if code:
+            pid = int(s.pid[i])
+            pos = np.array2string(s.x[i], precision=4)
+            if code == 1:
+                raise SimulationUnstable(
+                    self.step_count, self.time, "non-finite position/velocity/density",
+                    f"rho={s.rho[i]:.6g}", pid, pos,
+                    "reduce dt_scale (beta) or raise sound_speed; check for overlapping "
+                    "particles in the initial state",
+                )  # fmt: skip
+            if code == 2:
+                rr = s.rho[i] / self.cfg.eos.rho0
+                lo, hi = self.cfg.density_range
+                raise SimulationUnstable(
+                    self.step_count, self.time, "density ratio rho/rho0",
+                    f"{rr:.4f} (allowed [{lo}, {hi}])", pid, pos,
+                    "raise sound_speed (the flow is too compressible), enable density "
+                    "diffusion (delta) or reduce dt_scale",
+                )  # fmt: skip
+            raise SimulationUnstable(
+                self.step_count, self.time, "particle left the domain",
+                f"domain [{self.domain_lo}, {self.domain_hi}]", pid, pos,
+                "check walls/symmetry planes for leaks (enough wall layers for the kernel "
+                "support?), or enlarge the domain",
+            )  # fmt: skip
+        if self._dt0 is not None and dt < self.cfg.dt_collapse * self._dt0:
+            raise SimulationUnstable(
+                self.step_count, self.time, "time step", f"{dt:.3e} s (initial {self._dt0:.3e} s)",
+                None, None,
+                "a particle is being accelerated violently: look for particle clumping at "
+                "walls; raise alpha or reduce dt_scale",
+            )  # fmt: skip
+        if self.energy is not None and self.energy0 is not None:
+            growth = self.total_energy() - sum(self.energy0) - self.external_work
+            if growth > self.cfg.energy_growth * self.energy_scale:
+                raise SimulationUnstable(
+                    self.step_count, self.time, "total energy growth (minus external work)",
+                    f"{growth:.4g} J (> {self.cfg.energy_growth} x {self.energy_scale:.4g} J)",
+                    None, None,
+                    "the time integration is unstable: reduce dt_scale (beta) or raise alpha",
+                )  # fmt: skip

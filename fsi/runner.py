@@ -1,0 +1,295 @@
+"""Run a scene: the time loop for its parts, observers that write the outputs.
+
+Outputs of a run in ``out_dir`` (rank 0 writes; every rank computes):
+
+* ``summary.json``: scene, every parameter, particle counts, steps, wall time, particle
+  updates per second, status (and the guard's diagnosis if one stopped the run), key results.
+* ``history.csv``: the scene's gauges, one row per sample, flushed as written.
+* ``particles.xdmf`` + ``particles.h5``: fluid particles every ``field_interval``.
+* ``solid.xdmf``: solid fields, when the solid can write them.
+* ``history.png``: the main history against its references.
+* ``run.log``: what happened, with timestamps.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import output
+from .scene import Probe, Scene
+
+
+def _rank() -> int:
+    if "mpi4py" in sys.modules:
+        from mpi4py import MPI
+
+        return MPI.COMM_WORLD.rank
+    return 0
+
+
+def _size() -> int:
+    if "mpi4py" in sys.modules:
+        from mpi4py import MPI
+
+        return MPI.COMM_WORLD.size
+    return 1
+
+
+@dataclass
+class RunResult:
+    """What a run returns: its summary (as written to summary.json) and history columns."""
+
+    summary: dict
+    history: dict = field(default_factory=dict)
+    out_dir: pathlib.Path | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.summary.get("status") == "completed"
+
+    @property
+    def results(self) -> dict:
+        return self.summary.get("results", {})
+
+
+class _Recorder:
+    """Observer: samples gauges, writes history/fields/progress. No physics."""
+
+    def __init__(self, scene: Scene, out_dir: pathlib.Path | None, progress: bool | None):
+        self.scene = scene
+        self.root = _rank() == 0 and out_dir is not None
+        self.out_dir = out_dir
+        self.columns = ["t", "step"] + [c for g in scene.gauges for c in g.columns]
+        self.rows: list[list[float]] = []
+        self.next_hist = 0.0
+        self.next_field = 0.0
+        self.hist = None
+        self.particles = None
+        self.log = None
+        if self.root:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            self.hist = output.HistoryWriter(out_dir / "history.csv", self.columns)
+            self.log = output.RunLog(out_dir / "run.log")
+            if scene.fluid is not None:
+                self.particles = output.ParticleWriter(out_dir, "particles", scene.fluid.cfg.dim)
+        self.progress = output.Progress(
+            scene.t_end, enabled=(progress if _rank() == 0 else False), desc=scene.name
+        )
+
+    def sample(self, probe: Probe, force: bool = False) -> None:
+        sc = self.scene
+        if force or probe.t >= self.next_hist - 1e-12:
+            row = [probe.t, probe.step]
+            for g in sc.gauges:
+                vals = list(g.sample(probe))
+                if len(vals) != len(g.columns):
+                    raise RuntimeError(f"gauge {g.columns} returned {len(vals)} values")
+                row += [float(v) for v in vals]
+            self.rows.append(row)
+            if self.hist is not None:
+                self.hist.write(row)
+            self.next_hist = probe.t + sc.history_interval
+        if force or (sc.field_interval > 0 and probe.t >= self.next_field - 1e-12):
+            self.write_fields(probe)
+            self.next_field = probe.t + sc.field_interval
+        self.progress.update(probe.t, probe.step)
+
+    def write_fields(self, probe: Probe) -> None:
+        fl = self.scene.fluid
+        if fl is not None and self.particles is not None:
+            s = fl.state
+            self.particles.write(
+                probe.t,
+                s.x,
+                {
+                    "velocity": s.v,
+                    "pressure": s.p,
+                    "density": s.rho,
+                    "kind": s.kind.astype(np.int32),
+                    "id": s.pid,
+                },
+            )
+        so = self.scene.solid
+        if so is not None and hasattr(so, "write_fields"):
+            so.write_fields(probe.t)
+
+    def history(self) -> dict:
+        arr = np.array(self.rows, dtype=float).reshape(-1, len(self.columns))
+        return {c: arr[:, i] for i, c in enumerate(self.columns)}
+
+    def close(self):
+        self.progress.close()
+        for w in (self.hist, self.particles):
+            if w is not None:
+                w.close()
+
+
+def _fluid_only(scene: Scene, rec: _Recorder):
+    fluid = scene.fluid
+    rec.sample(Probe(fluid.time, 0, fluid=fluid), force=True)
+    while fluid.time < scene.t_end - 1e-12:
+        fluid.step()
+        rec.sample(Probe(fluid.time, fluid.step_count, fluid=fluid))
+    return {"steps": fluid.step_count}
+
+
+def _solid_only(scene: Scene, rec: _Recorder):
+    solid = scene.solid
+    step = 0
+    rec.sample(Probe(solid.time, 0, solid=solid), force=True)
+    dts = []
+    while solid.time < scene.t_end - 1e-12:
+        dt = scene.dt_scale * solid.stable_dt()
+        if scene.external_forces is not None:
+            solid.apply_surface_forces(scene.external_forces(solid.time))
+        solid.advance(dt)
+        dts.append(dt)
+        step += 1
+        rec.sample(Probe(solid.time, step, solid=solid))
+    return {"steps": step, "dt_min_s": min(dts, default=math.nan)}
+
+
+def _coupled(scene: Scene, rec: _Recorder):
+    from coupling.coupler import run_staggered
+
+    return run_staggered(
+        scene.fluid,
+        scene.solid,
+        scene.coupling,
+        t_end=scene.t_end,
+        dt_scale=scene.dt_scale,
+        observer=rec.sample,
+    )
+
+
+def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
+    """Run a built scene to its end time (or until a guard stops it).
+
+    Args:
+        scene: a built Scene. out_dir: output directory (None: write nothing).
+        progress: progress bar/lines (None: a bar on a terminal, lines otherwise).
+
+    Returns:
+        RunResult. A guard's stop is not raised: ``summary["status"] == "unstable"`` and
+        ``summary["diagnosis"]`` says what happened; everything written so far stays.
+    """
+    out_dir = None if out_dir is None else pathlib.Path(out_dir)
+    rec = _Recorder(scene, out_dir, progress)
+    t0 = time.perf_counter()
+    status = "completed"
+    diagnosis = None
+    loop_info: dict = {}
+    if rec.log:
+        rec.log.info(f"scene {scene.name} started; parameters {scene.params}")
+    try:
+        if scene.fluid is not None and scene.solid is not None:
+            loop_info = _coupled(scene, rec)
+        elif scene.fluid is not None:
+            loop_info = _fluid_only(scene, rec)
+        elif scene.solid is not None:
+            loop_info = _solid_only(scene, rec)
+        else:
+            raise ValueError(f"scene {scene.name} has neither a fluid nor a solid")
+    except Exception as exc:
+        from fluid_sph.solver import SimulationUnstable
+
+        if not isinstance(exc, SimulationUnstable) and not hasattr(exc, "diagnosis"):
+            rec.close()
+            raise
+        status = "unstable"
+        diagnosis = {k: _plain(v) for k, v in vars(exc).items() if not k.startswith("_")}
+        diagnosis["message"] = str(exc)
+        if rec.log:
+            rec.log.error(str(exc))
+        print(f"[fsi] {exc}", file=sys.stderr)
+    wall = time.perf_counter() - t0
+    # last frame (also the state at which a guard stopped the run)
+    t_last = scene.fluid.time if scene.fluid is not None else scene.solid.time
+    try:
+        rec.write_fields(Probe(t_last, -1, fluid=scene.fluid, solid=scene.solid))
+    except Exception as exc:  # the diagnosis matters more than a last frame
+        if rec.log:
+            rec.log.error(f"could not write the last frame: {exc}")
+    history = rec.history()
+    rec.close()
+    summary = _summary(scene, history, wall, status, diagnosis, loop_info)
+    if rec.root:
+        output.write_summary(out_dir / "summary.json", summary)
+        if scene.plot_columns and len(history.get("t", [])) > 1:
+            output.plot_history(
+                history, scene.plot_columns, scene.references, out_dir / "history.png",
+                title=f"{scene.name} ({status})",
+            )  # fmt: skip
+        if rec.log:
+            rec.log.info(f"finished: {status}, wall time {wall:.1f} s")
+            rec.log.close()
+    return RunResult(summary=summary, history=history, out_dir=out_dir)
+
+
+def _plain(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (np.floating, np.integer)):
+        return v.item()
+    return v
+
+
+def _summary(scene, history, wall, status, diagnosis, loop_info) -> dict:
+    s: dict = {
+        "scene": scene.name,
+        "status": status,
+        "parameters": dict(scene.params),
+        "t_end_s": scene.t_end,
+        "wall_time_s": wall,
+        "mpi_ranks": _size(),
+        "python": platform.python_version(),
+        "command": " ".join(sys.argv),
+        "notes": list(scene.notes),
+    }
+    s.update({k: _plain(v) for k, v in loop_info.items()})
+    fl = scene.fluid
+    if fl is not None:
+        n = fl.state.n
+        s["particles"] = {"total": n, "fluid": fl.n_fluid, "boundary": n - fl.n_fluid}
+        s["fluid_steps"] = fl.step_count
+        s["t_reached_s"] = fl.time
+        s["smoothing_length_m"] = fl.cfg.h
+        s["sound_speed_m_s"] = fl.cfg.eos.sound_speed
+        tr = fl.timings["rates"]
+        ts = fl.timings["search"]
+        s["fluid_timings_s"] = dict(fl.timings)
+        if tr > 0:
+            s["particle_updates_per_s"] = n * fl.rate_evaluations / tr
+            s["particle_updates_per_s_with_search"] = n * fl.rate_evaluations / (tr + ts)
+        if wall > 0:
+            s["particle_steps_per_s_overall"] = n * fl.step_count / wall
+        if fl.energy is not None:
+            ke, pe, ue = fl.energy
+            s["energy_J"] = {
+                "kinetic": ke,
+                "potential": pe,
+                "internal": ue,
+                "external_work": fl.external_work,
+                "integration_error_estimate": fl.energy_error_estimate,
+                "initial_total": sum(fl.energy0),
+            }
+    so = scene.solid
+    if so is not None:
+        s["solid_time_s"] = so.time
+        if hasattr(so, "summary"):
+            s["solid"] = so.summary()
+    if diagnosis is not None:
+        s["diagnosis"] = diagnosis
+    if scene.results is not None and len(history.get("t", [])) > 0:
+        try:
+            s["results"] = scene.results(history, scene)
+        except Exception as exc:  # a failed run may not have enough history
+            s["results"] = {"error": f"could not compute results: {exc}"}
+    return s

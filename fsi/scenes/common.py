@@ -1,0 +1,227 @@
+"""Parameters shared by the fluid scenes and the pieces that turn them into solver objects."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fluid_sph.eos import EOSParams
+from fluid_sph.solver import FluidConfig
+
+from ..params import Param, ParameterError
+
+#: Gruneisen defaults, Table 1 (E0 read as energy per unit volume, see fluid_sph.eos)
+GRUNEISEN_E0 = 3.072e5
+
+
+def fluid_params(
+    *, dp: float, t_end: float, field_interval: float, dim: int = 2, sound_speed: float = 0.0
+) -> list[Param]:
+    """Parameters of every fluid scene (the CLI flags --dim, --dp, ... map to these names)."""
+    return [
+        Param("dim", dim, "-", "space dimension", choices=(2, 3)),
+        Param("dp", dp, "m", "initial particle spacing", low=0.0, low_open=True, high=1.0),
+        Param(
+            "h_factor",
+            1.2,
+            "-",
+            "smoothing-length factor lambda, h = lambda dp (eq 34)",
+            low=1.0,
+            high=3.0,
+        ),
+        Param(
+            "dt_scale",
+            0.9,
+            "-",
+            "time-step scale factor beta (eq 35)",
+            low=0.0,
+            low_open=True,
+            high=1.0,
+        ),  # fmt: skip
+        Param(
+            "kernel",
+            "cubic",
+            "-",
+            "smoothing kernel (eqs 3-5)",
+            choices=("cubic", "quartic", "wendland"),
+        ),  # fmt: skip
+        Param(
+            "eos",
+            "gruneisen",
+            "-",
+            "equation of state (eqs 14-15, Tait, linear)",
+            choices=("gruneisen", "tait", "linear"),
+        ),  # fmt: skip
+        Param(
+            "sound_speed",
+            sound_speed,
+            "m/s",
+            "C of the EOS; 0 = auto: speed_factor x largest expected flow speed; 1484 = water",
+            low=0.0,
+            high=5000.0,
+        ),
+        Param(
+            "speed_factor",
+            10.0,
+            "-",
+            "auto sound speed = this x largest expected flow speed",
+            low=3.0,
+            high=1000.0,
+        ),  # fmt: skip
+        Param(
+            "viscosity",
+            0.0015,
+            "Pa s",
+            "dynamic viscosity mu (eq 13); water 0.0015",
+            low=0.0,
+            high=1e3,
+        ),  # fmt: skip
+        Param("alpha", 0.02, "-", "Monaghan artificial viscosity (0 = off)", low=0.0, high=5.0),
+        Param(
+            "delta",
+            0.1,
+            "-",
+            "density diffusion, Fourtakas et al. 2019 (0 = off)",
+            low=0.0,
+            high=1.0,
+        ),  # fmt: skip
+        Param("rho0", 1000.0, "kg/m^3", "reference density", low=1.0, high=2e4),
+        Param("gravity", 9.81, "m/s^2", "gravitational acceleration", low=0.0, high=100.0),
+        Param(
+            "gruneisen_e0",
+            GRUNEISEN_E0,
+            "J/m^3",
+            "Gruneisen initial internal energy per unit volume E (Table 1)",
+            low=0.0,
+            high=1e9,
+        ),  # fmt: skip
+        Param("gruneisen_s1", 1.979, "-", "Gruneisen S1 (Table 1)", low=0.0, high=10.0),
+        Param("gruneisen_gamma0", 0.11, "-", "Gruneisen gamma0 (Table 1)", low=0.0, high=10.0),
+        Param("gruneisen_a", 3.0, "-", "Gruneisen a (Table 1)", low=0.0, high=10.0),
+        Param("tait_gamma", 7.0, "-", "Tait exponent", low=1.0, high=15.0),
+        Param("density_min", 0.5, "-", "guard: smallest allowed rho/rho0", low=0.01, high=0.999),
+        Param("density_max", 2.0, "-", "guard: largest allowed rho/rho0", low=1.001, high=100.0),
+        Param(
+            "energy_growth",
+            0.05,
+            "-",
+            "guard: allowed growth of total energy, fraction of available energy",
+            low=1e-6,
+            high=100.0,
+        ),  # fmt: skip
+        Param("t_end", t_end, "s", "end time", low=0.0, low_open=True, high=1e4),
+        Param(
+            "field_interval",
+            field_interval,
+            "s",
+            "time between particle outputs (0 = first and last only)",
+            low=0.0,
+            high=1e4,
+        ),  # fmt: skip
+        Param(
+            "history_interval",
+            0.0,
+            "s",
+            "time between history rows (0 = every step)",
+            low=0.0,
+            high=1e4,
+        ),  # fmt: skip
+    ]
+
+
+def sound_speed(values: dict, expected_speed: float) -> float:
+    """C from the parameters: explicit, or speed_factor x the scene's expected flow speed."""
+    c = values["sound_speed"]
+    if c == 0.0:
+        return values["speed_factor"] * expected_speed
+    if c < 1.0:
+        raise ParameterError(
+            f"parameter 'sound_speed' = {c} is outside the allowed range: 0 (auto) or [1, 5000] m/s"
+        )
+    return c
+
+
+def eos_params(values: dict, c: float) -> EOSParams:
+    return EOSParams(
+        name=values["eos"],
+        rho0=values["rho0"],
+        sound_speed=c,
+        tait_gamma=values["tait_gamma"],
+        s1=values["gruneisen_s1"],
+        gamma0=values["gruneisen_gamma0"],
+        a=values["gruneisen_a"],
+    )
+
+
+def initial_energy(values: dict) -> float:
+    """Specific internal energy e0 (J/kg) of eq 11: E0 / rho0 for Gruneisen, else 0."""
+    if values["eos"] == "gruneisen":
+        return values["gruneisen_e0"] / values["rho0"]
+    return 0.0
+
+
+def fluid_config(values: dict, eos: EOSParams, lo, hi, symmetry=(), wall_velocity=None):
+    return FluidConfig(
+        dim=values["dim"],
+        dp=values["dp"],
+        h_factor=values["h_factor"],
+        kernel=values["kernel"],
+        eos=eos,
+        viscosity=values["viscosity"],
+        alpha=values["alpha"],
+        delta=values["delta"],
+        gravity=values["gravity"],
+        dt_scale=values["dt_scale"],
+        domain_lo=np.asarray(lo, dtype=float),
+        domain_hi=np.asarray(hi, dtype=float),
+        density_range=(values["density_min"], values["density_max"]),
+        energy_growth=values["energy_growth"],
+        symmetry=tuple(symmetry),
+        wall_velocity=wall_velocity,
+    )
+
+
+def background_pressure(values: dict) -> float:
+    """Pressure of the EOS at rho = rho0 and e = e0 (Pa): gamma0 E0 for Gruneisen."""
+    if values["eos"] == "gruneisen":
+        return values["gruneisen_gamma0"] * values["gruneisen_e0"]
+    return 0.0
+
+
+def check_fits(name: str, inner_lo, inner_hi, outer_lo, outer_hi) -> None:
+    """ParameterError if the box [inner_lo, inner_hi] is not inside [outer_lo, outer_hi]."""
+    inner_lo, inner_hi = np.asarray(inner_lo), np.asarray(inner_hi)
+    outer_lo, outer_hi = np.asarray(outer_lo), np.asarray(outer_hi)
+    if np.any(inner_lo < outer_lo - 1e-12) or np.any(inner_hi > outer_hi + 1e-12):
+        raise ParameterError(
+            f"{name} [{inner_lo.tolist()}, {inner_hi.tolist()}] m lies outside the tank "
+            f"[{outer_lo.tolist()}, {outer_hi.tolist()}] m"
+        )
+
+
+def resolution_check(values: dict, *lengths: tuple[str, float]) -> None:
+    """ParameterError if a length is resolved by fewer than 4 particles (or more than 5e6 total)."""
+    dp = values["dp"]
+    for name, length in lengths:
+        if length < 4 * dp - 1e-12:
+            raise ParameterError(
+                f"parameter 'dp' = {dp} m is too coarse for {name} = {length} m: "
+                f"allowed dp <= {length / 4:g} m (at least 4 particles across)"
+            )
+
+
+def shepard_pressure(fluid, point: np.ndarray) -> float:
+    """Kernel-weighted (Shepard) pressure of the fluid particles at ``point`` (dim,), Pa."""
+    s = fluid.state
+    cfg = fluid.cfg
+    fl = s.kind == 0
+    d = s.x[fl] - point
+    r = np.sqrt((d * d).sum(axis=1))
+    sel = r < cfg.support
+    if not sel.any():
+        return math.nan
+    from fluid_sph.kernels import w
+
+    wk = w(r[sel], cfg.h, cfg.kernel, cfg.dim) * s.m[fl][sel] / s.rho[fl][sel]
+    return float((wk * s.p[fl][sel]).sum() / wk.sum())
