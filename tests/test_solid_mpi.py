@@ -1,0 +1,125 @@
+"""The elastic solid gives the same answer on 1 and 2 MPI ranks.
+
+``test_ranks_agree`` (marked mpi) runs the plate on COMM_WORLD and the same plate on
+COMM_SELF on each rank, and compares deflection histories, surface arrays, reactions and
+energies. ``test_two_ranks`` launches it under ``mpiexec -n 2`` so that the default pytest run
+covers the parallel path.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import dolfinx_solver  # noqa: F401
+
+# isort: split
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(comm, dim, steps, output=None):
+    from coupling.rigid import pressure_forces
+    from solid_dolfinx import ElasticSolid, plate_mesh
+
+    width = None if dim == 2 else 0.05
+    tm = plate_mesh(1.0, 0.05, 0.025, 0.0125, width=width, comm=comm)
+    s = ElasticSolid(
+        tm,
+        youngs_modulus=67.5e9,
+        poisson_ratio=0.34,
+        density=2700.0,
+        wetted="top",
+        clamped=["left", "right"],
+        rollers=None if dim == 2 else {"front": 1, "back": 1},
+        gravity=[0.0, -9.81] if dim == 2 else [0.0, 0.0, -9.81],
+        damping=3000.0,
+        output=output,
+    )
+    topo = s.surface()
+    x0, _ = s.surface_state()
+    f = pressure_forces(x0, topo.segments, 19620.0)
+    mid = [0.5, 0.025] if dim == 2 else [0.5, 0.025, 0.025]
+    dt = 0.9 * s.stable_dt()
+    hist = []
+    for i in range(steps):
+        s.apply_surface_forces(f)
+        s.advance(dt)
+        hist.append(s.deflection_at(mid))
+        if output is not None and i in (0, steps - 1):
+            s.write_fields()
+    s.close()
+    x, v = s.surface_state()
+    return {
+        "hist": np.asarray(hist),
+        "segments": topo.segments,
+        "segment_mass": topo.segment_mass,
+        "x": x,
+        "v": v,
+        "reaction": s.reaction(),
+        "energies": np.array(list(s.energies().values())),
+        "stable_dt": s.stable_dt(),
+        "mass": s.total_mass(),
+    }
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("dim", [2, 3])
+def test_ranks_agree(dim, tmp_path):
+    world = MPI.COMM_WORLD
+    out = tmp_path / "plate.xdmf"
+    par = _run(world, dim, 800, output=out)
+    ser = _run(MPI.COMM_SELF, dim, 800)
+    assert np.array_equal(par["segments"], ser["segments"])
+    for key in ("segment_mass", "x", "stable_dt", "mass"):
+        np.testing.assert_allclose(par[key], ser[key], rtol=1e-12)
+    scale = np.abs(ser["hist"]).max()
+    np.testing.assert_allclose(par["hist"], ser["hist"], rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(par["v"], ser["v"], rtol=0, atol=1e-9 * np.abs(ser["v"]).max())
+    np.testing.assert_allclose(par["reaction"], ser["reaction"], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(par["energies"], ser["energies"], rtol=1e-9, atol=1e-15)
+    # every rank sees the same arrays
+    for key in ("hist", "x", "v", "segment_mass"):
+        allv = world.allgather(par[key])
+        assert all(np.array_equal(allv[0], a) for a in allv)
+    out0 = Path(world.bcast(str(out), root=0))
+    if world.rank == 0:
+        assert out0.is_file() and out0.with_suffix(".h5").is_file()
+    if world.rank == 0:
+        print(
+            f"ranks={world.size} dim={dim}: deflection {par['hist'][-1]:.12e} "
+            f"serial {ser['hist'][-1]:.12e}"
+        )
+
+
+def test_two_ranks():
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("already running under MPI")
+    mpiexec = shutil.which("mpiexec") or str(Path(sys.executable).with_name("mpiexec"))
+    if not Path(mpiexec).exists() and shutil.which(mpiexec) is None:
+        pytest.fail("mpiexec not found (it ships with the venv's MPI)")
+    cmd = [
+        mpiexec,
+        "-n",
+        "2",
+        sys.executable,
+        "-m",
+        "pytest",
+        "-q",
+        "-s",
+        "-m",
+        "mpi",
+        "-p",
+        "no:cacheprovider",
+        str(Path(__file__)),
+    ]
+    env = dict(os.environ)
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
+    print(r.stdout[-3000:])
+    assert r.returncode == 0, r.stdout[-5000:] + r.stderr[-5000:]
+    assert "2 passed" in r.stdout
