@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import boundaries, integrator, neighbours
-from .eos import EOSParams, pressure_and_sound_speed
+from .eos import EOSParams, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
 from .rates import compute_rates
 from .state import FLUID, ParticleState
@@ -157,7 +157,11 @@ class FluidSolver:
         self._ext_power = 0.0
         self.external_work = 0.0  # J, work of moving walls and added forces on the fluid
         self.energy_error_estimate = 0.0  # J, accumulated dt^2/2 sum m|a|^2
-        self.energy = None  # (kinetic, potential, internal) at the last completed level, J
+        fl0 = state.kind == FLUID
+        ke0 = 0.5 * float(np.sum(state.m[fl0, None] * state.v[fl0] ** 2))
+        pe0 = -float(np.sum(state.m[fl0] * (state.x[fl0] @ config.gvec[: config.dim])))
+        #: (kinetic, potential, internal) energy at the last completed level, J
+        self.energy = (ke0, pe0, float(np.sum(state.m * state.e)))
         self.energy0 = None
         self.energy_scale = None
         self.timings = {"search": 0.0, "rates": 0.0, "advance": 0.0}
@@ -182,6 +186,11 @@ class FluidSolver:
                 f"[{self.domain_lo}, {self.domain_hi}]"
             )
         self.update_eos()
+        # reference sound speed sqrt(dP/drho) at rho0 and the fluid's initial energy: with the
+        # Gruneisen a*E term it exceeds C (dP/dmu = rho0 C^2 + a E); the density diffusion's
+        # hydrostatic correction needs the true one
+        e_ref = float(np.median(state.e[fl])) if fl.any() else 0.0
+        self.c_ref = float(sound_speed_one(rho0, e_ref, self._eos))
 
     # -- helpers -----------------------------------------------------------------------
     @property
@@ -247,7 +256,7 @@ class FluidSolver:
             xs, vs, ms, rhos, pr2s, cs, kinds, active, start, grid.origin, grid.cell,
             grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
             cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0,
-            cfg.eos.sound_speed, acc, drho, de,
+            self.c_ref, acc, drho, de,
         )  # fmt: skip
         loc = order[active]
         s.acc[loc] = acc[active]

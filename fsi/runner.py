@@ -79,6 +79,9 @@ class _Recorder:
             self.log = output.RunLog(out_dir / "run.log")
             if scene.fluid is not None:
                 self.particles = output.ParticleWriter(out_dir, "particles", scene.fluid.cfg.dim)
+        so = scene.solid
+        if out_dir is not None and so is not None and hasattr(so, "set_output"):
+            so.set_output(out_dir / "solid.xdmf")  # collective: every rank calls it
         self.progress = output.Progress(
             scene.t_end, enabled=(progress if _rank() == 0 else False), desc=scene.name
         )
@@ -129,6 +132,9 @@ class _Recorder:
         for w in (self.hist, self.particles):
             if w is not None:
                 w.close()
+        so = self.scene.solid
+        if so is not None and hasattr(so, "close"):
+            so.close()
 
 
 def _fluid_only(scene: Scene, rec: _Recorder):
@@ -262,6 +268,7 @@ def _summary(scene, history, wall, status, diagnosis, loop_info) -> dict:
         s["t_reached_s"] = fl.time
         s["smoothing_length_m"] = fl.cfg.h
         s["sound_speed_m_s"] = fl.cfg.eos.sound_speed
+        s["sound_speed_at_rest_m_s"] = fl.c_ref
         tr = fl.timings["rates"]
         ts = fl.timings["search"]
         s["fluid_timings_s"] = dict(fl.timings)

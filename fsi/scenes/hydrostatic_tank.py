@@ -3,8 +3,8 @@
 Gauges (history.csv):
     p_probe_Pa: Shepard-interpolated fluid pressure at the probe, (W/2, probe_height) in 2D,
         the tank centre in 3D; its reference is rho0 g (H - probe_height).
-    p_bed_Pa: mean pressure on the bed, the vertical force of the fluid on the bed's wall
-        particles over the bed area; its reference is rho0 g H.
+    p_bed_Pa: mean pressure on the bed, the vertical force of the fluid on the wall particles
+        below the bed (corners included) over the bed area; its reference is rho0 g H.
     surface_m: mean height of the top fluid layer; ke_J: kinetic energy;
     vmax_m_s: largest particle speed.
 """
@@ -72,9 +72,7 @@ def build(values: dict) -> Scene:
     fluid = FluidSolver(common.fluid_config(v, eos, dom_lo, dom_hi), state)
 
     area = width ** (dim - 1)
-    bed = (state.kind != 0) & (state.x[:, -1] < 0.0)
-    for d in range(dim - 1):
-        bed &= (state.x[:, d] > 0.0) & (state.x[:, d] < width)
+    bed = (state.kind != 0) & (state.x[:, -1] < 0.0)  # the whole bed, corners included
     is_bed = np.zeros(state.n, dtype=bool)  # indexed by particle id (the state is reordered)
     is_bed[state.pid[bed]] = True
     probe = np.full(dim, 0.5 * width)
@@ -98,6 +96,7 @@ def build(values: dict) -> Scene:
         return [float(z[top_layer].mean()), ke, float(speed)]
 
     p_probe_ref = rho0 * g * (depth - v["probe_height"])
+    mass = float(state.m[state.kind == 0].sum())
     p_bed_ref = rho0 * g * depth
 
     def results(hist, scene):
@@ -115,6 +114,8 @@ def build(values: dict) -> Scene:
             "surface_m": float(np.mean(hist["surface_m"][late])),
             "surface_initial_m": float(hist["surface_m"][0]),
             "vmax_late_m_s": float(np.max(hist["vmax_m_s"][late])),
+            # mean kinetic energy late in the run over the column's potential energy M g H / 2
+            "ke_late_over_pe": float(np.mean(hist["ke_J"][late]) / (0.5 * mass * g * depth)),
             "eos_background_pressure_Pa": common.background_pressure(v),
             "surface_density_initial_kg_m3": float(
                 state.rho[(state.kind == 0) & (state.x[:, -1] > depth - dp)].mean()

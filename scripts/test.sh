@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Set up if needed, then run the default test suite (what CI runs). Extra args go to pytest;
+# the slow validation runs: scripts/test.sh -m slow
+set -euo pipefail
+cd "$(dirname "$0")/.."
+# threaded OpenBLAS is very slow on small numpy products here (7.8 ms vs 0.06 ms)
+export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}
+bash scripts/setup.sh
+.venv/bin/ruff check .
+exec .venv/bin/python -m pytest -q -p no:cacheprovider "$@"
