@@ -26,19 +26,154 @@ wall or structure. Wall-wall pairs are skipped.
 
 All arrays are in cell order ("local + halo"); rates are computed for entries whose
 ``active`` flag is set (local particles), halo entries are read only.
+
+Implementation (for speed; the physics is that of the plain gather loop above, to rounding):
+
+1. The inputs are copied once into a packed record per particle (``_NR`` float64: position,
+   velocity, m, rho, P/rho^2, c, m/rho, 1/rho or 0 for walls) and into separate x/y/z arrays
+   for the search; in 2D z = v_z = 0.
+2. Per particle, the candidates of the ``(2 reach + 1)^(dim - 1)`` contiguous cell rows are
+   tested with a branch-free compaction (``_scan``): the index of every candidate is written
+   and the count advanced by ``r^2 < support^2`` (and, for a wall particle, "j is fluid");
+   the particle itself is skipped by splitting its own row. The neighbour set and its order
+   are exactly those of the plain loop.
+3. The pair terms run over that list in one loop without branches (``_pair_sums``): the
+   kernel derivative is written with max(., 0) so that it vanishes outside its support, the
+   three reciprocals 1/r, 1/(r^2 + eta^2) and 1/(rho_i + rho_j) come from one division, the
+   "approaching pairs only" test is min(v_ij . x_ij, 0), and ``error_model="numpy"`` removes
+   the zero-division checks, so LLVM vectorises the loop. That loop alone is compiled with
+   fastmath flags {reassoc, contract, nsz, arcp} (summation order of the five sums, FMA);
+   the density difference rho_j - rho_i of the diffusion term is formed outside them
+   (``_psi``), so no cancellation is reassociated. ``tests/test_rates_consistency.py`` checks
+   the result against a plain all-pairs reference to 1e-9 relative.
+
+A degenerate input (two particles at the same position, rho = 0) gives inf/NaN in the rates,
+which the solver's guards report, rather than a ZeroDivisionError.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit, prange
+import math
 
-from .kernels import dshape
+import numpy as np
+from numba import njit, prange, uint64
 
 FLUID = 0
 
+#: fields of the packed per-particle record
+_NR = 12
+_X, _VX, _M, _RHO, _PR2, _C, _VOL, _IRHO = 0, 3, 6, 7, 8, 9, 10, 11
+#: fastmath flags of the pair loop (no 'afn', no 'nnan'/'ninf': NaN still propagates)
+_FM = {"reassoc", "contract", "nsz", "arcp"}
+#: particles per prange task
+_NCHUNK = 256
 
-@njit(cache=True, parallel=True)
+
+@njit(cache=True, error_model="numpy")
+def _psi(rhoj, rhoi, hyd):
+    """rho_j - rho_i + hydrostatic part, evaluated without fastmath (no reassociation)."""
+    return (rhoj - rhoi) + hyd
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FM)
+def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, ddi, ghc, gx, gy, gz, two_mu_i, ah):
+    """Sums over the m neighbours buf[:m] of the particle whose record starts at R[bi].
+
+    Returns (ax, ay, az, drho, de) without gravity. ddi = 2 delta h C (0 for a wall particle),
+    two_mu_i = 2 mu / rho_i, ah = alpha h.
+    """
+    xi = R[bi]
+    yi = R[bi + 1]
+    zi = R[bi + 2]
+    vxi = R[bi + 3]
+    vyi = R[bi + 4]
+    vzi = R[bi + 5]
+    rhoi = R[bi + _RHO]
+    pri = R[bi + _PR2]
+    ci = R[bi + _C]
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    dr = 0.0
+    den = 0.0
+    for k in range(m):
+        bj = _NR * buf[k]
+        dxx = xi - R[bj]
+        dyy = yi - R[bj + 1]
+        dzz = zi - R[bj + 2]
+        r2 = dxx * dxx + dyy * dyy + dzz * dzz
+        r = math.sqrt(r2)
+        mj = R[bj + _M]
+        rhoj = R[bj + _RHO]
+        r2e = r2 + eta2
+        rsum = rhoi + rhoj
+        p = r2e * rsum
+        rin = 1.0 / (r * p)
+        inv_r = rin * p  # 1 / r
+        rr = rin * r  # 1 / ((r^2 + eta^2) (rho_i + rho_j))
+        inv_r2e = rr * rsum  # 1 / (r^2 + eta^2)
+        # kernel derivative df/dxi at q = r/h (eqs 3-5), zero beyond the support
+        q = r * invh
+        if kernel == 0:
+            t = max(2.0 - q, 0.0)
+            dsh = (-3.0 + 2.25 * q) * q if q <= 1.0 else -0.75 * t * t
+        elif kernel == 1:
+            t1 = max(2.5 - q, 0.0)
+            t2 = max(1.5 - q, 0.0)
+            t3 = max(0.5 - q, 0.0)
+            dsh = -4.0 * t1 * t1 * t1 + 20.0 * t2 * t2 * t2 - 40.0 * t3 * t3 * t3
+        else:
+            t = max(2.0 - q, 0.0)
+            dsh = -10.0 * q * t * t * t
+        fr = wfac * dsh * inv_r  # grad = fr * x_ij
+        f = mj * fr
+        vxij = vxi - R[bj + 3]
+        vyij = vyi - R[bj + 4]
+        vzij = vzi - R[bj + 5]
+        vdotx = vxij * dxx + vyij * dyy + vzij * dzz
+        g = r2 * inv_r2e  # r^2 / (r^2 + eta^2)
+        # continuity (eq 9) + density diffusion (fluid-fluid; R[_IRHO] = 0 for walls)
+        psi = _psi(rhoj, rhoi, ghc * (gx * dxx + gy * dyy + gz * dzz))
+        dr += f * (vdotx - ddi * psi * g * R[bj + _IRHO])
+        # P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij, Pi_ij for approaching pairs only
+        vneg = min(vdotx, 0.0)
+        a_ij = pri + R[bj + _PR2] - ah * (ci + R[bj + _C]) * vneg * rr
+        # m_j B_ij (Morris viscosity)
+        bm = two_mu_i * g * fr * R[bj + _VOL]
+        v2 = vxij * vxij + vyij * vyij + vzij * vzij
+        s = f * a_ij
+        den += s * vdotx - bm * v2
+        ax += bm * vxij - s * dxx
+        ay += bm * vyij - s * dyy
+        az += bm * vzij - s * dzz
+    return ax, ay, az, dr, 0.5 * den
+
+
+@njit(cache=True, error_model="numpy")
+def _scan(X, Y, Z, lo, hi, xi, yi, zi, s2, buf, m):
+    """Append the j in [lo, hi) with |x_i - x_j|^2 < s2 to buf[m:]; returns the new count."""
+    for j in range(lo, hi):
+        dx = xi - X[j]
+        dy = yi - Y[j]
+        dz = zi - Z[j]
+        buf[m] = j
+        m += uint64(dx * dx + dy * dy + dz * dz < s2)
+    return m
+
+
+@njit(cache=True, error_model="numpy")
+def _scan_wall(X, Y, Z, FL, lo, hi, xi, yi, zi, s2, buf, m):
+    """As _scan, keeping fluid particles only (a wall particle skips wall-wall pairs)."""
+    for j in range(lo, hi):
+        dx = xi - X[j]
+        dy = yi - Y[j]
+        dz = zi - Z[j]
+        buf[m] = j
+        m += uint64((dx * dx + dy * dy + dz * dz < s2) & FL[j])
+    return m
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def compute_rates(
     xs,
     vs,
@@ -82,107 +217,101 @@ def compute_rates(
     """
     n = xs.shape[0]
     dim = xs.shape[1]
+    # packed copies: x/y/z for the search, one record per particle for the pair terms
+    X = np.empty(n)
+    Y = np.empty(n)
+    Z = np.zeros(n)
+    FL = np.empty(n, dtype=np.bool_)
+    R = np.empty(_NR * n)
+    for i in prange(n):
+        b = _NR * i
+        X[i] = xs[i, 0]
+        Y[i] = xs[i, 1]
+        if dim == 3:
+            Z[i] = xs[i, 2]
+        fl = kinds[i] == FLUID
+        FL[i] = fl
+        for d in range(3):
+            R[b + _X + d] = xs[i, d] if d < dim else 0.0
+            R[b + _VX + d] = vs[i, d] if d < dim else 0.0
+        R[b + _M] = ms[i]
+        R[b + _RHO] = rhos[i]
+        R[b + _PR2] = pr2s[i]
+        R[b + _C] = cs[i]
+        R[b + _VOL] = ms[i] / rhos[i]
+        R[b + _IRHO] = 1.0 / rhos[i] if fl else 0.0
     inv = 1.0 / cell
     s2 = support * support
     eta2 = 0.01 * h * h
+    invh = 1.0 / h
     nz_reach = reach if dim == 3 else 0
-    dd = 2.0 * delta * h * c0
+    dd = 2.0 * delta * h * c0 if delta > 0.0 else 0.0
     ghc = rho0 / (c0 * c0)
     gx = gvec[0]
     gy = gvec[1]
-    gz = gvec[2]
-    two_mu = 2.0 * mu
-    for i in prange(n):
-        if not active[i]:
-            continue
-        xi = xs[i, 0]
-        yi = xs[i, 1]
-        zi = 0.0
-        vxi = vs[i, 0]
-        vyi = vs[i, 1]
-        vzi = 0.0
-        if dim == 3:
-            zi = xs[i, 2]
-            vzi = vs[i, 2]
-        rhoi = rhos[i]
-        pri = pr2s[i]
-        ci = cs[i]
-        fluid_i = kinds[i] == FLUID
-        cx = min(max(int((xi - origin[0]) * inv), 0), counts[0] - 1)
-        cy = min(max(int((yi - origin[1]) * inv), 0), counts[1] - 1)
-        cz = 0
-        if dim == 3:
-            cz = min(max(int((zi - origin[2]) * inv), 0), counts[2] - 1)
-        x0 = max(cx - reach, 0)
-        x1 = min(cx + reach, counts[0] - 1)
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        dr = 0.0
-        den = 0.0
-        for dz in range(-nz_reach, nz_reach + 1):
-            z = cz + dz
-            if z < 0 or z >= counts[2]:
+    gz = gvec[2] if dim == 3 else 0.0
+    two_mu = 2.0 * mu if mu > 0.0 else 0.0
+    ah = alpha * h if alpha > 0.0 else 0.0
+    nx = counts[0]
+    ny = counts[1]
+    nzc = counts[2]
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    for c in prange(_NCHUNK):
+        buf = np.empty(n + 1, dtype=np.uint64)  # neighbour indices of one particle
+        for i in range((n * c) // _NCHUNK, (n * (c + 1)) // _NCHUNK):
+            if not active[i]:
                 continue
-            for dy in range(-reach, reach + 1):
-                y = cy + dy
-                if y < 0 or y >= counts[1]:
+            ui = uint64(i)
+            xi = X[i]
+            yi = Y[i]
+            zi = Z[i]
+            fluid_i = FL[i]
+            cx = min(max(int((xi - ox) * inv), 0), nx - 1)
+            cy = min(max(int((yi - oy) * inv), 0), ny - 1)
+            cz = 0
+            if dim == 3:
+                cz = min(max(int((zi - oz) * inv), 0), nzc - 1)
+            x0 = max(cx - reach, 0)
+            x1 = min(cx + reach, nx - 1)
+            m = uint64(0)
+            for dz in range(-nz_reach, nz_reach + 1):
+                z = cz + dz
+                if z < 0 or z >= nzc:
                     continue
-                base = counts[0] * (y + counts[1] * z)
-                for j in range(cell_start[base + x0], cell_start[base + x1 + 1]):
-                    dxx = xi - xs[j, 0]
-                    dyy = yi - xs[j, 1]
-                    dzz = 0.0
-                    if dim == 3:
-                        dzz = zi - xs[j, 2]
-                    r2 = dxx * dxx + dyy * dyy + dzz * dzz
-                    if r2 >= s2 or j == i:
+                for dy in range(-reach, reach + 1):
+                    y = cy + dy
+                    if y < 0 or y >= ny:
                         continue
-                    fluid_j = kinds[j] == FLUID
-                    if not (fluid_i or fluid_j):
-                        continue
-                    r = np.sqrt(r2)
-                    fr = wfac * dshape(kernel, r / h) / r  # grad = fr * x_ij
-                    mj = ms[j]
-                    vxij = vxi - vs[j, 0]
-                    vyij = vyi - vs[j, 1]
-                    vzij = 0.0
-                    if dim == 3:
-                        vzij = vzi - vs[j, 2]
-                    vdotx = vxij * dxx + vyij * dyy + vzij * dzz
-                    vdotg = fr * vdotx
-                    # continuity, eq 9
-                    dr += mj * vdotg
-                    rhoj = rhos[j]
-                    xdotg = fr * r2  # x_ij . grad (<= 0)
-                    if delta > 0.0 and fluid_i and fluid_j:
-                        # density diffusion with hydrostatic correction (Fourtakas 2019)
-                        gdotxji = -(gx * dxx + gy * dyy + gz * dzz)
-                        psi = rhoj - rhoi - ghc * gdotxji
-                        dr += dd * psi * (-xdotg) / (r2 + eta2) * mj / rhoj
-                    a_ij = pri + pr2s[j]
-                    if alpha > 0.0 and vdotx < 0.0:
-                        muij = h * vdotx / (r2 + eta2)
-                        a_ij -= alpha * 0.5 * (ci + cs[j]) * muij / (0.5 * (rhoi + rhoj))
-                    b_ij = 0.0
-                    if mu > 0.0:
-                        b_ij = two_mu * xdotg / (rhoi * rhoj * (r2 + eta2))
-                    # energy, eq 11 (+ viscous dissipation)
-                    v2 = vxij * vxij + vyij * vyij + vzij * vzij
-                    den += 0.5 * mj * (a_ij * vdotg - b_ij * v2)
-                    # momentum, eq 10 (on a wall particle: the force of the fluid on it)
-                    s = mj * a_ij * fr
-                    bv = mj * b_ij
-                    ax += -s * dxx + bv * vxij
-                    ay += -s * dyy + bv * vyij
-                    az += -s * dzz + bv * vzij
-        drho[i] = dr
-        de[i] = den
-        if not fluid_i:  # walls: fluid force per unit wall mass, no gravity (not integrated)
-            gx0, gy0, gz0 = 0.0, 0.0, 0.0
-        else:
-            gx0, gy0, gz0 = gx, gy, gz
-        acc[i, 0] = ax + gx0
-        acc[i, 1] = ay + gy0
-        if dim == 3:
-            acc[i, 2] = az + gz0
+                    base = nx * (y + ny * z)
+                    lo = uint64(cell_start[base + x0])
+                    hi = uint64(cell_start[base + x1 + 1])
+                    if lo <= ui < hi:  # own row: skip i itself
+                        if fluid_i:
+                            m = _scan(X, Y, Z, lo, ui, xi, yi, zi, s2, buf, m)
+                            m = _scan(X, Y, Z, ui + uint64(1), hi, xi, yi, zi, s2, buf, m)
+                        else:
+                            m = _scan_wall(X, Y, Z, FL, lo, ui, xi, yi, zi, s2, buf, m)
+                            m = _scan_wall(X, Y, Z, FL, ui + uint64(1), hi, xi, yi, zi, s2, buf, m)
+                    elif fluid_i:
+                        m = _scan(X, Y, Z, lo, hi, xi, yi, zi, s2, buf, m)
+                    else:
+                        m = _scan_wall(X, Y, Z, FL, lo, hi, xi, yi, zi, s2, buf, m)
+            bi = _NR * i
+            ax, ay, az, dr, den = _pair_sums(
+                R, buf, m, bi, kernel, invh, wfac, eta2, dd if fluid_i else 0.0, ghc,
+                gx, gy, gz, two_mu / rhos[i], ah,
+            )  # fmt: skip
+            drho[i] = dr
+            de[i] = den
+            if fluid_i:
+                acc[i, 0] = ax + gx
+                acc[i, 1] = ay + gy
+                if dim == 3:
+                    acc[i, 2] = az + gz
+            else:  # walls: fluid force per unit wall mass, no gravity (not integrated)
+                acc[i, 0] = ax
+                acc[i, 1] = ay
+                if dim == 3:
+                    acc[i, 2] = az

@@ -17,6 +17,7 @@ import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from . import boundaries, integrator, neighbours
@@ -66,6 +67,8 @@ class FluidConfig:
         symmetry: symmetry planes.
         wall_velocity: v(t) -> (dim,) m/s of the moving-wall particles (kind 2).
         reach: neighbour cells per support radius (1 or 2).
+        threads: Numba threads for the kernels (None: all for >= 20,000 particles, else 1;
+            tiny problems lose more to thread synchronisation than they gain).
     """
 
     dim: int
@@ -86,6 +89,7 @@ class FluidConfig:
     symmetry: tuple = ()
     wall_velocity: Callable[[float], np.ndarray] | None = None
     reach: int = 2
+    threads: int | None = None
 
     def __post_init__(self):
         check_range("dim", self.dim, (2, 3))
@@ -185,6 +189,11 @@ class FluidSolver:
                 f"fluid particle {k} at {state.x[k]} lies outside the domain "
                 f"[{self.domain_lo}, {self.domain_hi}]"
             )
+        if config.threads is not None:
+            self._threads = max(1, min(int(config.threads), numba.config.NUMBA_NUM_THREADS))
+        else:
+            self._threads = numba.config.NUMBA_NUM_THREADS if state.n >= 20_000 else 1
+        numba.set_num_threads(self._threads)
         self.update_eos()
         # reference sound speed sqrt(dP/drho) at rho0 and the fluid's initial energy: with the
         # Gruneisen a*E term it exceeds C (dP/dmu = rho0 C^2 + a E); the density diffusion's
@@ -221,6 +230,7 @@ class FluidSolver:
         cfg = self.cfg
         s = self.state
         t0 = _time.perf_counter()
+        numba.set_num_threads(self._threads)
         self._sort()
         integrator.predict_velocity(s.v, s.acc, s.kind, self._dt_prev, self._v_pred)
         self.update_eos()
@@ -305,6 +315,7 @@ class FluidSolver:
         cfg = self.cfg
         s = self.state
         t0 = _time.perf_counter()
+        numba.set_num_threads(self._threads)
         wall_v = np.zeros(cfg.dim)
         if cfg.wall_velocity is not None:
             wall_v = np.asarray(cfg.wall_velocity(self.time + 0.5 * dt), dtype=np.float64)

@@ -219,3 +219,32 @@ def test_dam_break_front_against_martin_moyce_fine():
     r = res.results
     assert r["martin_moyce_mean_abs_rel_error"] < 0.10, r
     assert r["martin_moyce_max_abs_rel_error"] < 0.15, r
+
+
+def test_dam_break_3d_full_width_column_matches_2d():
+    """A column spanning the whole tank width is a 2D flow: the 3D front follows the 2D one
+    (same dp, lambda, beta). Side walls add drag in 3D, so allow 10 %."""
+    common = dict(dp=0.04, t_end=0.25, tank_length=1.0, tank_height=0.4, tank_width=0.2,
+                  column_width=0.2, column_height=0.3, field_interval=0.0)  # fmt: skip
+    r2 = fsi.run("dam-break", dim=2, **common)
+    r3 = fsi.run("dam-break", dim=3, **common)
+    assert r2.ok and r3.ok
+    f2 = r2.history["front_m"]
+    f3 = r3.history["front_m"]
+    t2, t3 = r2.history["t"], r3.history["t"]
+    for t in (0.1, 0.15, 0.2, 0.25):
+        a2 = np.interp(t, t2, f2)
+        a3 = np.interp(t, t3, f3)
+        assert abs(a3 / a2 - 1.0) < 0.10, (t, a2, a3)
+
+
+def test_symmetry_planes_hold_a_column_like_walls():
+    """Side walls replaced by symmetry planes: the same hydrostatic pressure, no particle
+    crosses a plane, and the bed carries the whole weight (no side-wall support)."""
+    res = fsi.run("hydrostatic-tank", eos="tait", sides="symmetry", **_tank(t_end=1.0))
+    assert res.ok, res.summary.get("diagnosis")
+    r = res.results
+    assert abs(r["p_probe_relative_error"]) < 0.02, r
+    assert abs(r["p_bed_relative_error"]) < 0.02, r
+    s = res.summary
+    assert s["particles"]["fluid"] == 400

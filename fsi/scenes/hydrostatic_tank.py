@@ -26,6 +26,8 @@ PARAMS = common.fluid_params(dp=0.02, t_end=2.0, field_interval=0.1) + [
     Param("tank_width", 0.5, "m", "tank width in x (and y in 3D)", low=0.01, high=100.0),
     Param("water_depth", 0.5, "m", "water depth H", low=0.01, high=100.0),
     Param("tank_height", 0.75, "m", "tank wall height (>= water depth)", low=0.01, high=100.0),
+    Param("sides", "walls", "-", "side boundaries: wall particles or symmetry planes",
+          choices=("walls", "symmetry")),  # fmt: skip
     Param(
         "probe_height", 0.02, "m", "height of the pressure probe above the bed", low=0.0, high=100.0
     ),  # fmt: skip
@@ -63,13 +65,19 @@ def build(values: dict) -> Scene:
     layers = wall_layers(v["h_factor"], v["kernel"])
     up = "xyz"[dim - 1] + "+"
     fx = setup.block(lo, hi, dp)
-    wx = boundaries.box_walls(lo, top, dp, layers, open_sides=(up,))
+    open_sides = [up]
+    planes = []
+    if v["sides"] == "symmetry":
+        for d in range(dim - 1):
+            open_sides += ["xyz"[d] + "-", "xyz"[d] + "+"]
+            planes += [boundaries.SymmetryPlane(d, 0.0, 1), boundaries.SymmetryPlane(d, width, -1)]
+    wx = boundaries.box_walls(lo, top, dp, layers, open_sides=tuple(open_sides))
     state = setup.at_rest(fx, wx, 1, dp, eos, g, common.initial_energy(v), [(lo, hi)])
     margin = (layers + 2) * dp
     dom_lo = lo - margin
     dom_hi = top + margin
     dom_hi[-1] = height + max(height, 10 * dp)
-    fluid = FluidSolver(common.fluid_config(v, eos, dom_lo, dom_hi), state)
+    fluid = FluidSolver(common.fluid_config(v, eos, dom_lo, dom_hi, symmetry=planes), state)
 
     area = width ** (dim - 1)
     bed = (state.kind != 0) & (state.x[:, -1] < 0.0)  # the whole bed, corners included
