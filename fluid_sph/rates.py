@@ -33,10 +33,11 @@ Implementation (for speed; the physics is that of the plain gather loop above, t
    velocity, m, rho, P/rho^2, c, m/rho, 1/rho or 0 for walls) and into separate x/y/z arrays
    for the search; in 2D z = v_z = 0.
 2. Per particle, the candidates of the ``(2 reach + 1)^(dim - 1)`` contiguous cell rows are
-   tested with a branch-free compaction (``_scan``): the index of every candidate is written
-   and the count advanced by ``r^2 < support^2`` (and, for a wall particle, "j is fluid");
-   the particle itself is skipped by splitting its own row. The neighbour set and its order
-   are exactly those of the plain loop.
+   tested without branches (``_scan``): blocks of 4 candidates give a 4-bit mask of
+   "r^2 < support^2, j != i" (and, for a wall particle, "j is fluid"), whose set bits are
+   appended to the neighbour list through a 16-entry table. Rows whose cells all lie beyond
+   the support in y/z are skipped. The neighbour set and its order are exactly those of the
+   plain loop.
 3. The pair terms run over that list in one loop without branches (``_pair_sums``): the
    kernel derivative is written with max(., 0) so that it vanishes outside its support, the
    three reciprocals 1/r, 1/(r^2 + eta^2) and 1/(rho_i + rho_j) come from one division, the
@@ -67,6 +68,15 @@ _X, _VX, _M, _RHO, _PR2, _C, _VOL, _IRHO = 0, 3, 6, 7, 8, 9, 10, 11
 _FM = {"reassoc", "contract", "nsz", "arcp"}
 #: particles per prange task
 _NCHUNK = 256
+
+#: compaction tables for blocks of 4 candidates: _LUT[4 b + k] is the position of the k-th set
+#: bit of the 4-bit mask b (0 past the last one), _POP[b] the number of set bits
+_LUT = np.zeros(64, dtype=np.uint64)
+_POP = np.zeros(16, dtype=np.uint64)
+for _b in range(16):
+    _bits = [k for k in range(4) if _b >> k & 1]
+    _POP[_b] = len(_bits)
+    _LUT[4 * _b : 4 * _b + len(_bits)] = _bits
 
 
 @njit(cache=True, error_model="numpy")
@@ -150,26 +160,61 @@ def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, ddi, ghc, gx, gy, gz, tw
 
 
 @njit(cache=True, error_model="numpy")
-def _scan(X, Y, Z, lo, hi, xi, yi, zi, s2, buf, m):
-    """Append the j in [lo, hi) with |x_i - x_j|^2 < s2 to buf[m:]; returns the new count."""
-    for j in range(lo, hi):
-        dx = xi - X[j]
-        dy = yi - Y[j]
-        dz = zi - Z[j]
-        buf[m] = j
-        m += uint64(dx * dx + dy * dy + dz * dz < s2)
+def _scan(X, Y, Z, lo, hi, ui, xi, yi, zi, s2, buf, m):
+    """Append the j != ui in [lo, hi) with |x_i - x_j|^2 < s2 to buf[m:]; returns the count.
+
+    Branch-free: blocks of 4 candidates give a 4-bit mask, whose set bits are appended
+    through _LUT/_POP (4 unconditional stores). Reads up to 3 entries past hi (the arrays
+    are padded) and writes up to 3 past the new count (buf has room).
+    """
+    for b in range((hi - lo + uint64(3)) // uint64(4)):
+        j0 = lo + uint64(4) * b
+        msk = uint64(0)
+        for k in range(4):
+            j = j0 + uint64(k)
+            dx = xi - X[j]
+            dy = yi - Y[j]
+            dz = zi - Z[j]
+            msk |= uint64(dx * dx + dy * dy + dz * dz < s2) << uint64(k)
+        rem = hi - j0
+        if rem < uint64(4):
+            msk &= (uint64(1) << rem) - uint64(1)
+        d = ui - j0  # wraps (huge) for ui < j0
+        if d < uint64(4):
+            msk &= ~(uint64(1) << d)
+        b4 = msk * uint64(4)
+        buf[m] = j0 + _LUT[b4]
+        buf[m + uint64(1)] = j0 + _LUT[b4 + uint64(1)]
+        buf[m + uint64(2)] = j0 + _LUT[b4 + uint64(2)]
+        buf[m + uint64(3)] = j0 + _LUT[b4 + uint64(3)]
+        m += _POP[msk]
     return m
 
 
 @njit(cache=True, error_model="numpy")
-def _scan_wall(X, Y, Z, FL, lo, hi, xi, yi, zi, s2, buf, m):
+def _scan_wall(X, Y, Z, FL, lo, hi, ui, xi, yi, zi, s2, buf, m):
     """As _scan, keeping fluid particles only (a wall particle skips wall-wall pairs)."""
-    for j in range(lo, hi):
-        dx = xi - X[j]
-        dy = yi - Y[j]
-        dz = zi - Z[j]
-        buf[m] = j
-        m += uint64((dx * dx + dy * dy + dz * dz < s2) & FL[j])
+    for b in range((hi - lo + uint64(3)) // uint64(4)):
+        j0 = lo + uint64(4) * b
+        msk = uint64(0)
+        for k in range(4):
+            j = j0 + uint64(k)
+            dx = xi - X[j]
+            dy = yi - Y[j]
+            dz = zi - Z[j]
+            msk |= uint64((dx * dx + dy * dy + dz * dz < s2) & FL[j]) << uint64(k)
+        rem = hi - j0
+        if rem < uint64(4):
+            msk &= (uint64(1) << rem) - uint64(1)
+        d = ui - j0
+        if d < uint64(4):
+            msk &= ~(uint64(1) << d)
+        b4 = msk * uint64(4)
+        buf[m] = j0 + _LUT[b4]
+        buf[m + uint64(1)] = j0 + _LUT[b4 + uint64(1)]
+        buf[m + uint64(2)] = j0 + _LUT[b4 + uint64(2)]
+        buf[m + uint64(3)] = j0 + _LUT[b4 + uint64(3)]
+        m += _POP[msk]
     return m
 
 
@@ -218,10 +263,10 @@ def compute_rates(
     n = xs.shape[0]
     dim = xs.shape[1]
     # packed copies: x/y/z for the search, one record per particle for the pair terms
-    X = np.empty(n)
-    Y = np.empty(n)
-    Z = np.zeros(n)
-    FL = np.empty(n, dtype=np.bool_)
+    X = np.zeros(n + 4)  # padded for the blocks of 4 in _scan
+    Y = np.zeros(n + 4)
+    Z = np.zeros(n + 4)
+    FL = np.zeros(n + 4, dtype=np.bool_)
     R = np.empty(_NR * n)
     for i in prange(n):
         b = _NR * i
@@ -252,6 +297,7 @@ def compute_rates(
     gz = gvec[2] if dim == 3 else 0.0
     two_mu = 2.0 * mu if mu > 0.0 else 0.0
     ah = alpha * h if alpha > 0.0 else 0.0
+    eps = 1e-7 * cell  # margin for the rounding of the cell assignment
     nx = counts[0]
     ny = counts[1]
     nzc = counts[2]
@@ -259,7 +305,7 @@ def compute_rates(
     oy = origin[1]
     oz = origin[2]
     for c in prange(_NCHUNK):
-        buf = np.empty(n + 1, dtype=np.uint64)  # neighbour indices of one particle
+        buf = np.empty(n + 4, dtype=np.uint64)  # neighbour indices of one particle
         for i in range((n * c) // _NCHUNK, (n * (c + 1)) // _NCHUNK):
             if not active[i]:
                 continue
@@ -268,11 +314,14 @@ def compute_rates(
             yi = Y[i]
             zi = Z[i]
             fluid_i = FL[i]
-            cx = min(max(int((xi - ox) * inv), 0), nx - 1)
-            cy = min(max(int((yi - oy) * inv), 0), ny - 1)
+            fx = (xi - ox) * inv
+            fy = (yi - oy) * inv
+            fz = (zi - oz) * inv
+            cx = min(max(int(fx), 0), nx - 1)
+            cy = min(max(int(fy), 0), ny - 1)
             cz = 0
             if dim == 3:
-                cz = min(max(int((zi - oz) * inv), 0), nzc - 1)
+                cz = min(max(int(fz), 0), nzc - 1)
             x0 = max(cx - reach, 0)
             x1 = min(cx + reach, nx - 1)
             m = uint64(0)
@@ -280,24 +329,30 @@ def compute_rates(
                 z = cz + dz
                 if z < 0 or z >= nzc:
                     continue
+                # distance from x_i to the plane of cells z (0 for its own plane)
+                tz = 0.0
+                if dz > 0:
+                    tz = max((z - fz) * cell - eps, 0.0)
+                elif dz < 0:
+                    tz = max((fz - z - 1) * cell - eps, 0.0)
                 for dy in range(-reach, reach + 1):
                     y = cy + dy
                     if y < 0 or y >= ny:
                         continue
+                    ty = 0.0
+                    if dy > 0:
+                        ty = max((y - fy) * cell - eps, 0.0)
+                    elif dy < 0:
+                        ty = max((fy - y - 1) * cell - eps, 0.0)
+                    if ty * ty + tz * tz >= s2:  # the whole row is beyond the support
+                        continue
                     base = nx * (y + ny * z)
                     lo = uint64(cell_start[base + x0])
                     hi = uint64(cell_start[base + x1 + 1])
-                    if lo <= ui < hi:  # own row: skip i itself
-                        if fluid_i:
-                            m = _scan(X, Y, Z, lo, ui, xi, yi, zi, s2, buf, m)
-                            m = _scan(X, Y, Z, ui + uint64(1), hi, xi, yi, zi, s2, buf, m)
-                        else:
-                            m = _scan_wall(X, Y, Z, FL, lo, ui, xi, yi, zi, s2, buf, m)
-                            m = _scan_wall(X, Y, Z, FL, ui + uint64(1), hi, xi, yi, zi, s2, buf, m)
-                    elif fluid_i:
-                        m = _scan(X, Y, Z, lo, hi, xi, yi, zi, s2, buf, m)
+                    if fluid_i:
+                        m = _scan(X, Y, Z, lo, hi, ui, xi, yi, zi, s2, buf, m)
                     else:
-                        m = _scan_wall(X, Y, Z, FL, lo, hi, xi, yi, zi, s2, buf, m)
+                        m = _scan_wall(X, Y, Z, FL, lo, hi, ui, xi, yi, zi, s2, buf, m)
             bi = _NR * i
             ax, ay, az, dr, den = _pair_sums(
                 R, buf, m, bi, kernel, invh, wfac, eta2, dd if fluid_i else 0.0, ghc,

@@ -1,0 +1,394 @@
+"""Throughput of the SPH rates kernel (fluid_sph.rates.compute_rates).
+
+Builds a lattice block of fluid (3D: n^3 particles, default 54^3 = 157,464; 2D: a square of
+about the same count, default 400 x 400), slightly jittered, with small random velocities
+and hydrostatic densities (the EOS inverted for rho0 g depth), at lambda = h/dp = 1.2 with
+the cubic kernel, and times one evaluation of the rates (one particle update per particle)
+after a warm-up call. Timings use time.perf_counter; each figure is the median of
+``--repeat`` calls (the best is printed alongside).
+
+The headline lines read::
+
+    3D: <value> particle updates/s/core (<k> neighbours)
+    2D: <value> particle updates/s/core (<k> neighbours)
+
+with per core = total / numba.get_num_threads() (all cores unless ``--threads``). They
+exclude the neighbour search; the lines after them include it (cell list build + counting
+sort + gathering the arrays in cell order), and time a full FluidSolver.step() (sort, EOS,
+search, rates, leap-frog, guards). Each block also prints the CPU time the process used
+per wall-clock second and thread while timing: well below 1, the threads did not get whole
+cores (a loaded machine) and the per-core figure understates the kernel.
+
+``--baseline`` also times the plain gather loop the optimised kernel replaced (kept below
+as ``plain_rates``) on the same data and prints its deviation from the optimised one.
+``--cold`` compiles into a fresh Numba cache, so the first call shows the compile time
+rather than a cache load.
+
+Usage::
+
+    python benchmarks/bench_rates.py [--n 54] [--n2d 400] [--threads T] [--repeat 5]
+                                     [--baseline] [--cold] [--skip-2d] [--skip-step]
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import os
+import shutil
+import statistics
+import sys
+import tempfile
+import time
+
+DP = 0.01
+H_FACTOR = 1.2
+KERNEL = "cubic"
+E0 = 3.072e5 / 1000.0  # J/kg (Table 1's E0 per unit volume over rho0)
+
+
+def _parse(argv):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=54, help="3D block edge in particles (n^3)")
+    ap.add_argument("--n2d", type=int, default=400, help="2D block edge in particles (n^2)")
+    ap.add_argument("--threads", type=int, default=None, help="Numba threads (default all)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed calls per figure (median)")
+    ap.add_argument("--baseline", action="store_true", help="also time the plain gather loop")
+    ap.add_argument("--cold", action="store_true", help="compile into a fresh Numba cache")
+    ap.add_argument("--skip-2d", action="store_true", help="only the 3D block")
+    ap.add_argument("--skip-step", action="store_true", help="no FluidSolver.step() timing")
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> None:
+    a = _parse(argv)
+    if a.cold:  # must precede the first numba import
+        cache = tempfile.mkdtemp(prefix="bench_rates_cache_")
+        os.environ["NUMBA_CACHE_DIR"] = cache
+        atexit.register(shutil.rmtree, cache, ignore_errors=True)
+    import numba
+
+    if a.threads is not None:
+        numba.set_num_threads(a.threads)
+    threads = numba.get_num_threads()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"numba {numba.__version__}, {threads} thread(s) of {numba.config.NUMBA_NUM_THREADS} "
+        f"({os.cpu_count()} CPUs), load average {load:.2f}"
+        + (f", fresh cache {os.environ['NUMBA_CACHE_DIR']}" if a.cold else "")
+    )
+    bench(a.n, 3, a, threads)
+    if not a.skip_2d:
+        bench(a.n2d, 2, a, threads)
+
+
+# ------------------------------------------------------------------------------------------
+# problem set-up
+# ------------------------------------------------------------------------------------------
+
+
+def make_state(n: int, dim: int, threads: int, seed: int = 1):
+    """A jittered lattice block of n^dim fluid particles at hydrostatic densities."""
+    import numpy as np
+
+    from fluid_sph.eos import EOSParams, invert
+    from fluid_sph.solver import FluidConfig
+    from fluid_sph.state import ParticleState
+
+    rng = np.random.default_rng(seed)
+    axes = [(np.arange(n) + 0.5) * DP for _ in range(dim)]
+    grids = np.meshgrid(*axes, indexing="ij")
+    x = np.stack([g.ravel() for g in grids], axis=1)
+    x += rng.uniform(-0.05, 0.05, x.shape) * DP
+    v = rng.normal(0.0, 0.01, x.shape)
+    eos = EOSParams()
+    g = 9.81
+    depth = n * DP - x[:, dim - 1]
+    p = np.maximum(eos.rho0 * g * depth, 0.0)
+    e = np.full(x.shape[0], E0)
+    rho = invert(p, e, eos)
+    m = eos.rho0 * DP**dim
+    state = ParticleState.create(x, m, rho, e, 0, v=v)
+    span = n * DP
+    cfg = FluidConfig(
+        dim=dim,
+        dp=DP,
+        h_factor=H_FACTOR,
+        kernel=KERNEL,
+        eos=eos,
+        gravity=g,
+        domain_lo=np.full(dim, -span),
+        domain_hi=np.full(dim, 2 * span),
+        threads=threads,
+    )
+    return state, cfg
+
+
+def prepare(state, cfg):
+    """Neighbour search + gathering into cell order; returns the compute_rates arguments."""
+    import numpy as np
+
+    from fluid_sph import neighbours
+    from fluid_sph.kernels import kernel_id, sigma
+
+    x = state.x
+    grid = neighbours.make_grid(x, cfg.support, cfg.reach)
+    keys = np.empty(x.shape[0], dtype=np.int64)
+    neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
+    order, start = neighbours.counting_sort(keys, grid.n_cells)
+    xs = np.ascontiguousarray(x[order])
+    vs = np.ascontiguousarray(state.v[order])
+    ms = state.m[order]
+    rhos = state.rho[order]
+    pr2s = state.p[order] / (rhos * rhos)
+    cs = state.c[order]
+    kinds = state.kind[order]
+    active = np.ones(x.shape[0], dtype=np.bool_)
+    k = kernel_id(cfg.kernel)
+    wfac = sigma(k, cfg.dim) / cfg.h ** (cfg.dim + 1)
+    acc = np.empty_like(xs)
+    drho = np.empty(x.shape[0])
+    de = np.empty(x.shape[0])
+    args = (
+        xs, vs, ms, rhos, pr2s, cs, kinds, active, start, grid.origin, grid.cell,
+        grid.counts, grid.reach, k, cfg.h, cfg.support, wfac, cfg.viscosity, cfg.alpha,
+        cfg.delta, cfg.gvec, cfg.eos.rho0, cfg.eos.sound_speed, acc, drho, de,
+    )  # fmt: skip
+    return args, grid
+
+
+# ------------------------------------------------------------------------------------------
+# timing
+# ------------------------------------------------------------------------------------------
+
+
+def timed(fn, repeat: int):
+    """(median, best, cpu) over ``repeat`` calls: wall seconds, and process CPU seconds per
+    wall second summed over the calls."""
+    walls = []
+    cpu0 = time.process_time()
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        walls.append(time.perf_counter() - t0)
+    cpu = (time.process_time() - cpu0) / sum(walls)
+    return statistics.median(walls), min(walls), cpu
+
+
+def bench(n: int, dim: int, a, threads: int) -> None:
+    import numpy as np
+
+    from fluid_sph import neighbours
+    from fluid_sph.eos import pressure_and_sound_speed
+    from fluid_sph.rates import compute_rates
+    from fluid_sph.solver import FluidSolver
+
+    state, cfg = make_state(n, dim, threads)
+    pressure_and_sound_speed(state.rho, state.e, cfg.eos.array(), state.p, state.c)
+    npart = state.n
+    args, grid = prepare(state, cfg)
+    t0 = time.perf_counter()
+    compute_rates(*args)
+    t_first = time.perf_counter() - t0
+    med, best, cpu = timed(lambda: compute_rates(*args), a.repeat)
+    xs, start = args[0], args[8]
+    nb = neighbours.count_neighbours(
+        xs, start, grid.origin, grid.cell, grid.counts, grid.reach, cfg.support
+    )
+    mean_nb = float(nb.mean())
+    print(
+        f"{dim}D block: {npart} fluid particles (dp = {DP} m, lambda = {H_FACTOR}, {cfg.kernel} "
+        f"kernel, support {cfg.support / DP:.2f} dp, reach {cfg.reach}, cells "
+        f"{'x'.join(str(c) for c in grid.counts[:dim])}), {threads} thread(s)"
+    )
+    print(
+        f"  compile: first compute_rates call {t_first:.3f} s, later calls {med:.3f} s: "
+        f"compile/cache load {max(t_first - med, 0.0):.3f} s"
+    )
+    print(
+        f"  compute_rates: median {med * 1e3:.2f} ms, best {best * 1e3:.2f} ms of {a.repeat} "
+        f"calls; CPU time per wall second and thread {cpu / threads:.2f}"
+    )
+    print(f"  mean neighbour count {mean_nb:.2f} (min {nb.min()}, max {nb.max()})")
+    print(f"{dim}D: {npart / med / threads:.4g} particle updates/s/core ({mean_nb:.1f} neighbours)")
+    print(
+        f"  best of {a.repeat}: {npart / best / threads:.4g} particle updates/s/core; "
+        f"per CPU-second used: {npart / (med * cpu):.4g} particle updates/s"
+    )
+
+    if a.baseline:
+        out = [np.empty_like(args[23]), np.empty_like(args[24]), np.empty_like(args[25])]
+        bargs = args[:23] + tuple(out)
+        t0 = time.perf_counter()
+        plain_rates(*bargs)
+        t_pf = time.perf_counter() - t0
+        med_p, best_p, cpu_p = timed(lambda: plain_rates(*bargs), a.repeat)
+        dev = [
+            float(np.abs(p - q).max() / np.abs(p).max())
+            for p, q in zip(out, args[23:], strict=True)
+        ]
+        print(
+            f"  baseline (plain gather loop): {npart / med_p / threads:.4g} particle "
+            f"updates/s/core (median {med_p * 1e3:.1f} ms, best {best_p * 1e3:.1f} ms, first "
+            f"call {t_pf:.2f} s, CPU/wall/thread {cpu_p / threads:.2f}); speed-up "
+            f"{med_p / med:.2f}x; max deviation / max value: acc {dev[0]:.1e}, "
+            f"drho {dev[1]:.1e}, de {dev[2]:.1e}"
+        )
+
+    def search_and_rates():
+        aa, _ = prepare(state, cfg)
+        compute_rates(*aa)
+
+    med_s, _, _ = timed(search_and_rates, a.repeat)
+    print(
+        f"{dim}D incl. neighbour search (cell list + counting sort + gather, median): "
+        f"{npart / med_s / threads:.4g} particle updates/s/core ({med_s * 1e3:.1f} ms)"
+    )
+    if not a.skip_step:
+        solver = FluidSolver(cfg, state)
+        solver.step()  # warm-up (compiles the integrator kernels)
+        med_f, _, _ = timed(solver.step, a.repeat)
+        print(
+            f"{dim}D full FluidSolver.step() (sort, EOS, search, rates, leap-frog, guards, "
+            f"median): {npart / med_f / threads:.4g} particle updates/s/core "
+            f"({med_f * 1e3:.1f} ms/step)"
+        )
+    sys.stdout.flush()
+
+
+# ------------------------------------------------------------------------------------------
+# the plain gather loop the optimised kernel replaced (fluid_sph/rates.py before the
+# optimisation, verbatim), for --baseline
+# ------------------------------------------------------------------------------------------
+
+
+def _plain_kernel():
+    import numpy as np
+    from numba import njit, prange
+
+    from fluid_sph.kernels import dshape
+
+    @njit(cache=True, parallel=True)
+    def plain(
+        xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
+        kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+    ):  # fmt: skip
+        n = xs.shape[0]
+        dim = xs.shape[1]
+        inv = 1.0 / cell
+        s2 = support * support
+        eta2 = 0.01 * h * h
+        nz_reach = reach if dim == 3 else 0
+        dd = 2.0 * delta * h * c0
+        ghc = rho0 / (c0 * c0)
+        gx = gvec[0]
+        gy = gvec[1]
+        gz = gvec[2]
+        two_mu = 2.0 * mu
+        for i in prange(n):
+            if not active[i]:
+                continue
+            xi = xs[i, 0]
+            yi = xs[i, 1]
+            zi = 0.0
+            vxi = vs[i, 0]
+            vyi = vs[i, 1]
+            vzi = 0.0
+            if dim == 3:
+                zi = xs[i, 2]
+                vzi = vs[i, 2]
+            rhoi = rhos[i]
+            pri = pr2s[i]
+            ci = cs[i]
+            fluid_i = kinds[i] == 0
+            cx = min(max(int((xi - origin[0]) * inv), 0), counts[0] - 1)
+            cy = min(max(int((yi - origin[1]) * inv), 0), counts[1] - 1)
+            cz = 0
+            if dim == 3:
+                cz = min(max(int((zi - origin[2]) * inv), 0), counts[2] - 1)
+            x0 = max(cx - reach, 0)
+            x1 = min(cx + reach, counts[0] - 1)
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            dr = 0.0
+            den = 0.0
+            for dz in range(-nz_reach, nz_reach + 1):
+                z = cz + dz
+                if z < 0 or z >= counts[2]:
+                    continue
+                for dy in range(-reach, reach + 1):
+                    y = cy + dy
+                    if y < 0 or y >= counts[1]:
+                        continue
+                    base = counts[0] * (y + counts[1] * z)
+                    for j in range(cell_start[base + x0], cell_start[base + x1 + 1]):
+                        dxx = xi - xs[j, 0]
+                        dyy = yi - xs[j, 1]
+                        dzz = 0.0
+                        if dim == 3:
+                            dzz = zi - xs[j, 2]
+                        r2 = dxx * dxx + dyy * dyy + dzz * dzz
+                        if r2 >= s2 or j == i:
+                            continue
+                        fluid_j = kinds[j] == 0
+                        if not (fluid_i or fluid_j):
+                            continue
+                        r = np.sqrt(r2)
+                        fr = wfac * dshape(kernel, r / h) / r
+                        mj = ms[j]
+                        vxij = vxi - vs[j, 0]
+                        vyij = vyi - vs[j, 1]
+                        vzij = 0.0
+                        if dim == 3:
+                            vzij = vzi - vs[j, 2]
+                        vdotx = vxij * dxx + vyij * dyy + vzij * dzz
+                        vdotg = fr * vdotx
+                        dr += mj * vdotg
+                        rhoj = rhos[j]
+                        xdotg = fr * r2
+                        if delta > 0.0 and fluid_i and fluid_j:
+                            gdotxji = -(gx * dxx + gy * dyy + gz * dzz)
+                            psi = rhoj - rhoi - ghc * gdotxji
+                            dr += dd * psi * (-xdotg) / (r2 + eta2) * mj / rhoj
+                        a_ij = pri + pr2s[j]
+                        if alpha > 0.0 and vdotx < 0.0:
+                            muij = h * vdotx / (r2 + eta2)
+                            a_ij -= alpha * 0.5 * (ci + cs[j]) * muij / (0.5 * (rhoi + rhoj))
+                        b_ij = 0.0
+                        if mu > 0.0:
+                            b_ij = two_mu * xdotg / (rhoi * rhoj * (r2 + eta2))
+                        v2 = vxij * vxij + vyij * vyij + vzij * vzij
+                        den += 0.5 * mj * (a_ij * vdotg - b_ij * v2)
+                        s = mj * a_ij * fr
+                        bv = mj * b_ij
+                        ax += -s * dxx + bv * vxij
+                        ay += -s * dyy + bv * vyij
+                        az += -s * dzz + bv * vzij
+            drho[i] = dr
+            de[i] = den
+            if not fluid_i:
+                gx0, gy0, gz0 = 0.0, 0.0, 0.0
+            else:
+                gx0, gy0, gz0 = gx, gy, gz
+            acc[i, 0] = ax + gx0
+            acc[i, 1] = ay + gy0
+            if dim == 3:
+                acc[i, 2] = az + gz0
+
+    return plain
+
+
+_PLAIN = None
+
+
+def plain_rates(*args):
+    """The pre-optimisation compute_rates (compiled on first use)."""
+    global _PLAIN
+    if _PLAIN is None:
+        _PLAIN = _plain_kernel()
+    return _PLAIN(*args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,193 @@
+"""The optimised rates kernel (fluid_sph.rates.compute_rates) against a plain reference.
+
+The reference below is an all-pairs numpy transcription of the equations in the docstring
+of fluid_sph.rates (eqs 9-13 with density diffusion, Morris viscosity and Monaghan's
+artificial viscosity), with the kernel gradient of fluid_sph.kernels.grad_w. The optimised
+kernel (cell list, vectorised pair loop, fastmath on the pair arithmetic) must agree to
+1e-9 relative, measured against the sum of the magnitudes of the pair terms of each
+particle (the scale of the rounding of any summation order), and to 1e-9 of the largest
+value of each rate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fluid_sph import neighbours
+from fluid_sph.boundaries import box_walls, lattice
+from fluid_sph.eos import EOSParams, pressure, sound_speed
+from fluid_sph.kernels import SUPPORT, grad_w, kernel_id, sigma
+from fluid_sph.rates import compute_rates
+
+RHO0 = 1000.0
+C0 = 60.0  # a low sound speed keeps the pressure terms comparable with the others
+
+
+def scene(dim: int, seed: int):
+    """Jittered fluid block in a box of wall particles (fixed and moving), random state."""
+    rng = np.random.default_rng(seed)
+    dp = 0.01
+    hi = np.array([0.2, 0.15]) if dim == 2 else np.array([0.08, 0.07, 0.06])
+    lo = np.zeros(dim)
+    fluid = lattice(lo, hi, dp)
+    fluid = fluid + rng.uniform(-0.15, 0.15, fluid.shape) * dp
+    walls = box_walls(lo, hi, dp, 3, open_sides=("y+",) if dim == 2 else ("z+",))
+    x = np.concatenate([fluid, walls])
+    n = x.shape[0]
+    kind = np.concatenate([np.zeros(fluid.shape[0], np.int8), np.ones(walls.shape[0], np.int8)])
+    kind[fluid.shape[0] :][rng.random(walls.shape[0]) < 0.3] = 2  # some moving walls
+    v = rng.normal(0.0, 0.3, (n, dim))
+    v[kind == 1] = 0.0
+    rho = RHO0 * (1.0 + rng.uniform(-0.01, 0.02, n))  # noisy: diffusion matters
+    eos = EOSParams(name="tait", rho0=RHO0, sound_speed=C0, background=500.0)
+    p = pressure(rho, np.zeros(n), eos)
+    c = sound_speed(rho, np.zeros(n), eos)
+    m = rho * dp**dim * rng.uniform(0.9, 1.1, n)
+    active = rng.random(n) > 0.1  # the rest play halo particles (read only)
+    return dict(x=x, v=v, m=m, rho=rho, p=p, c=c, kind=kind, active=active, dp=dp)
+
+
+def reference(s, kernel, h, mu, alpha, delta, gvec):
+    """All-pairs rates of the active particles (NaN for the others) and the term scales."""
+    x, v, m, rho, p, c, kind = (s[k] for k in ("x", "v", "m", "rho", "p", "c", "kind"))
+    n, dim = x.shape
+    support = SUPPORT[kernel_id(kernel)] * h
+    eta2 = 0.01 * h * h
+    g = gvec[:dim]
+    fluid = kind == 0
+    pr2 = p / rho**2
+    acc = np.full((n, dim), np.nan)
+    drho = np.full(n, np.nan)
+    de = np.full(n, np.nan)
+    sc_acc = np.zeros(n)
+    sc_drho = np.zeros(n)
+    sc_de = np.zeros(n)
+    idx = np.arange(n)
+    for i in np.nonzero(s["active"])[0]:
+        dx = x[i] - x
+        r2 = np.sum(dx * dx, axis=1)
+        sel = (r2 < support**2) & (idx != i) & (fluid[i] | fluid)
+        j = idx[sel]
+        dxj = dx[j]
+        r2j = r2[j]
+        grad = grad_w(dxj, h, kernel)  # grad_i W_ij
+        vij = v[i] - v[j]
+        vdotg = np.sum(vij * grad, axis=1)
+        xdotg = np.sum(dxj * grad, axis=1)
+        # eq 9 + diffusion (fluid-fluid pairs)
+        cont = m[j] * vdotg
+        diff = np.zeros(j.size)
+        if delta > 0 and fluid[i]:
+            psi = rho[j] - rho[i] - RHO0 * ((-dxj) @ g) / C0**2
+            diff = 2 * delta * h * C0 * psi * (-xdotg) / (r2j + eta2) * m[j] / rho[j]
+            diff[~fluid[j]] = 0.0
+        drho[i] = np.sum(cont) + np.sum(diff)
+        sc_drho[i] = np.sum(np.abs(cont)) + np.sum(np.abs(diff))
+        # eqs 10, 12, 13
+        vx = np.sum(vij * dxj, axis=1)
+        mu_ij = h * vx / (r2j + eta2)
+        pi = -alpha * 0.5 * (c[i] + c[j]) * mu_ij / (0.5 * (rho[i] + rho[j]))
+        pi[vx >= 0] = 0.0
+        a_ij = pr2[i] + pr2[j] + pi
+        b_ij = 2 * mu * xdotg / (rho[i] * rho[j] * (r2j + eta2))
+        terms = -(m[j] * a_ij)[:, None] * grad + (m[j] * b_ij)[:, None] * vij
+        acc[i] = np.sum(terms, axis=0) + (g if fluid[i] else 0.0)
+        sc_acc[i] = np.sum(np.abs(terms)) + (np.abs(g).sum() if fluid[i] else 0.0)
+        # eq 11 + viscous dissipation
+        e_terms = 0.5 * m[j] * (a_ij * vdotg - b_ij * np.sum(vij * vij, axis=1))
+        de[i] = np.sum(e_terms)
+        sc_de[i] = np.sum(np.abs(e_terms))
+    return (acc, drho, de), (sc_acc, sc_drho, sc_de)
+
+
+def optimised(s, kernel, h, mu, alpha, delta, gvec, reach):
+    x, v, m, rho, p, c, kind, active = (
+        s[k] for k in ("x", "v", "m", "rho", "p", "c", "kind", "active")
+    )
+    n, dim = x.shape
+    kid = kernel_id(kernel)
+    support = SUPPORT[kid] * h
+    grid, order, start, _ = neighbours.build(x, support, reach)
+    xs = np.ascontiguousarray(x[order])
+    vs = np.ascontiguousarray(v[order])
+    acc = np.full((n, dim), np.nan)
+    drho = np.full(n, np.nan)
+    de = np.full(n, np.nan)
+    compute_rates(
+        xs, vs, m[order], rho[order], (p / rho**2)[order], c[order], kind[order], active[order],
+        start, grid.origin, grid.cell, grid.counts, grid.reach, kid, h, support,
+        sigma(kid, dim) / h ** (dim + 1), mu, alpha, delta, gvec, RHO0, C0, acc, drho, de,
+    )  # fmt: skip
+    out_acc = np.empty_like(acc)
+    out_drho = np.empty_like(drho)
+    out_de = np.empty_like(de)
+    out_acc[order] = acc
+    out_drho[order] = drho
+    out_de[order] = de
+    return out_acc, out_drho, out_de
+
+
+def check(got, ref, scales):
+    act = ~np.isnan(ref[1])
+    for name, g_, r_, sc in zip(("acc", "drho", "de"), got, ref, scales, strict=True):
+        # inactive (halo) entries untouched
+        assert np.all(np.isnan(g_[~act])), name
+        g_, r_ = g_[act], r_[act]
+        sc = sc[act] if r_.ndim == 1 else sc[act][:, None]
+        assert np.all(np.isfinite(g_)), name
+        err = np.abs(g_ - r_)
+        assert np.all(err <= 1e-9 * sc + 1e-300), (name, float(np.max(err / (sc + 1e-300))))
+        np.testing.assert_allclose(g_, r_, rtol=1e-9, atol=1e-9 * np.abs(r_).max(), err_msg=name)
+
+
+CASES = [
+    # dim, kernel, reach, mu, alpha, delta
+    (2, "cubic", 2, 0.0015, 0.02, 0.1),
+    (2, "quartic", 2, 0.0015, 0.05, 0.1),
+    (2, "wendland", 1, 0.01, 0.02, 0.1),
+    (3, "cubic", 2, 0.0015, 0.02, 0.1),
+    (3, "cubic", 1, 0.0015, 0.02, 0.1),
+    (3, "quartic", 2, 0.01, 0.1, 0.1),
+    (3, "wendland", 2, 0.0015, 0.02, 0.1),
+    (3, "cubic", 2, 0.0, 0.0, 0.0),  # every optional term off
+]
+
+
+@pytest.mark.parametrize(("dim", "kernel", "reach", "mu", "alpha", "delta"), CASES)
+def test_optimised_matches_reference(dim, kernel, reach, mu, alpha, delta):
+    s = scene(dim, seed=dim + reach)
+    h = 1.3 * s["dp"]
+    gvec = np.zeros(3)
+    gvec[dim - 1] = -9.81
+    ref, scales = reference(s, kernel, h, mu, alpha, delta, gvec)
+    got = optimised(s, kernel, h, mu, alpha, delta, gvec, reach)
+    check(got, ref, scales)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_general_gravity_direction(dim):
+    # gravity with components along every axis (diffusion's hydrostatic term uses all of them)
+    s = scene(dim, seed=11)
+    h = 1.2 * s["dp"]
+    gvec = np.array([1.5, -9.0, -3.0]) if dim == 3 else np.array([2.0, -9.0, 0.0])
+    ref, scales = reference(s, "cubic", h, 0.0015, 0.02, 0.1, gvec)
+    got = optimised(s, "cubic", h, 0.0015, 0.02, 0.1, gvec, 2)
+    check(got, ref, scales)
+
+
+def test_terms_are_significant():
+    # the comparison would not notice a broken term if it were negligible: each optional
+    # term changes the rates by far more than the 1e-9 tolerance
+    s = scene(3, seed=4)
+    h = 1.3 * s["dp"]
+    gvec = np.array([0.0, 0.0, -9.81])
+    base, _ = reference(s, "cubic", h, 0.0015, 0.02, 0.1, gvec)
+    for kw in ({"mu": 0.0}, {"alpha": 0.0}, {"delta": 0.0}):
+        args = {"mu": 0.0015, "alpha": 0.02, "delta": 0.1, **kw}
+        other, _ = reference(s, "cubic", h, args["mu"], args["alpha"], args["delta"], gvec)
+        changed = [
+            np.nanmax(np.abs(a - b)) / np.nanmax(np.abs(a))
+            for a, b in zip(base, other, strict=True)
+        ]
+        assert max(changed) > 1e-6, (kw, changed)
