@@ -326,7 +326,19 @@ class PenaltyContact:
 
     def __init__(self, topology: SurfaceTopology, settings: ContactSettings):
         if not isinstance(topology, SurfaceTopology):
-            raise ValueError(f"topology must be a SurfaceTopology, got {type(topology).__name__}")
+            # a look-alike (e.g. solid_dolfinx's WettedSurface): convert and validate
+            try:
+                topology = SurfaceTopology(
+                    topology.segments,
+                    topology.segment_mass,
+                    int(topology.n_nodes),
+                    getattr(topology, "name", "solid"),
+                )
+            except AttributeError:
+                raise ValueError(
+                    "topology must have segments, segment_mass and n_nodes "
+                    f"(a SurfaceTopology), got {type(topology).__name__}"
+                ) from None
         if not isinstance(settings, ContactSettings):
             raise ValueError(f"settings must be ContactSettings, got {type(settings).__name__}")
         self.topology = topology

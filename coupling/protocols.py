@@ -19,7 +19,7 @@ Conventions (SI units throughout):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -95,3 +95,23 @@ class SolidSolver(Protocol):
     def stable_dt(self) -> float:
         """The largest stable explicit time step in s (no safety factor applied)."""
         ...
+
+
+@dataclass
+class Probe:
+    """What an observer (a gauge) sees at a sample time; the coupler hands one per step.
+
+    Attributes:
+        t: time, s. step: step count.
+        fluid: the fluid solver or None. solid: the solid solver or None.
+        contact_force: total force (dim,) in N exerted by the fluid on the solid through
+            contact (None without coupling).
+        contact: the coupler's last contact result (coupling.contact.ContactResult) or None.
+    """
+
+    t: float
+    step: int
+    fluid: Any = None
+    solid: Any = None
+    contact_force: np.ndarray | None = None
+    contact: Any = None

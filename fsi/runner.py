@@ -171,7 +171,7 @@ def _coupled(scene: Scene, rec: _Recorder):
         scene.coupling,
         t_end=scene.t_end,
         dt_scale=scene.dt_scale,
-        observer=rec.sample,
+        observer=lambda p: rec.sample(p, force=p.step == 0),
     )
 
 

@@ -15,23 +15,9 @@ from typing import Any
 
 import numpy as np
 
+from coupling.protocols import Probe
 
-@dataclass
-class Probe:
-    """What a gauge sees at a sample time.
-
-    Attributes:
-        t: time, s. step: step count.
-        fluid: the fluid solver or None. solid: the solid solver or None.
-        contact_force: total force (dim,) in N exerted by the fluid on the solid through
-            contact (None without coupling).
-    """
-
-    t: float
-    step: int
-    fluid: Any = None
-    solid: Any = None
-    contact_force: np.ndarray | None = None
+__all__ = ["Gauge", "Probe", "Reference", "Scene"]
 
 
 @dataclass

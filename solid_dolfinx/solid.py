@@ -33,6 +33,7 @@ import logging
 import math
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import dolfinx_solver  # noqa: F401  (orders MPI ahead of the DOLFINx bindings)
 
@@ -45,12 +46,25 @@ from dolfinx import fem, la
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
-from coupling.protocols import SurfaceTopology
-
 from . import elements as el
 from .meshes import MeshError, TaggedMesh, check_cell_type
 
 log = logging.getLogger("solid_dolfinx")
+
+
+class WettedSurface(NamedTuple):
+    """The wetted surface as the coupler sees it (a look-alike of coupling's SurfaceTopology;
+    solid_dolfinx does not import coupling).
+
+    Attributes:
+        segments: (m, 2) or (m, 4) int64 surface-node indices. segment_mass: (m,) kg.
+        n_nodes: number of surface nodes. name: label.
+    """
+
+    segments: np.ndarray
+    segment_mass: np.ndarray
+    n_nodes: int
+    name: str
 
 
 class SolidParameterError(ValueError):
@@ -418,7 +432,7 @@ class ElasticSolid:
         nseg = np.bincount(self._segments.ravel(), minlength=self.n_surface)
         self.surface_node_mass = mass
         seg_mass = np.sum(mass[self._segments] / nseg[self._segments], axis=1)
-        self._topology = SurfaceTopology(self._segments, seg_mass, int(self.n_surface), self.name)
+        self._topology = WettedSurface(self._segments, seg_mass, int(self.n_surface), self.name)
         self.surface_reference = self._gather(self.X0[loc])
 
     def _build_stable_dt(self) -> None:
@@ -457,7 +471,7 @@ class ElasticSolid:
         """Current time t^n, s."""
         return self._t
 
-    def surface(self) -> SurfaceTopology:
+    def surface(self) -> WettedSurface:
         """The wetted segments (same on every rank).
 
         Segments are 2-node lines (2D) or 4-node quads (3D), oriented as in

@@ -654,7 +654,7 @@ def test_bad_input():
         c.compute(xp, 0.4, xn, fluid=np.array([1]))
     with pytest.raises(ValueError, match="fluid must be"):
         c.compute(xp, 0.4, xn, fluid=np.array([0.5]))
-    with pytest.raises(ValueError, match="topology must be"):
+    with pytest.raises(ValueError, match="topology must have"):
         PenaltyContact(object(), c.settings)
     with pytest.raises(ValueError, match="settings must be"):
         PenaltyContact(topo, {"thickness": THICK})

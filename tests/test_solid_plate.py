@@ -81,8 +81,8 @@ def test_scene_is_protocol_and_surface_oriented():
     scene = build(dim=3)
     solid = scene.solid
     assert isinstance(solid, SolidSolver)
-    topo = solid.surface()
-    assert isinstance(topo, SurfaceTopology)
+    # a look-alike that coupling's SurfaceTopology validates and accepts
+    topo = SurfaceTopology(*solid.surface())
     assert topo.segments.shape == (40, 4)
     x, v = solid.surface_state()
     assert x.shape == (topo.n_nodes, 3) and v.shape == x.shape

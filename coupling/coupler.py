@@ -1,0 +1,419 @@
+"""The staggered fluid-solid coupling loop: one time step of the SPH fluid and the solid.
+
+One loop, :func:`run_staggered`, drives any fluid with the verbs of
+:class:`fluid_sph.solver.FluidSolver` (``compute_rates``, ``add_forces``, ``stable_dt``,
+``advance``, ``state``, ``time``) and any :class:`coupling.protocols.SolidSolver` (the DOLFINx
+elastic solid, :class:`coupling.rigid.RigidFixed`, :class:`coupling.rigid.RigidPrescribed`, or
+a user's own), through the penalty node-to-surface contact of :mod:`coupling.contact`. It
+does no I/O: an observer callback sees every step.
+
+Time step (eq 35, ``beta`` = ``dt_scale``):
+
+* ``policy="global"``: one step for everything, ``dt = beta * min(dt_fluid, dt_solid,
+  dt_contact)``, as the paper (LS-DYNA) does; the solid advances once per step.
+* ``policy="subcycle"``: the fluid step ``dt = beta * min(dt_fluid, dt_contact)``; the solid
+  takes ``n = ceil(span / (beta * dt_solid))`` equal sub-steps over its span under the contact
+  forces of the step (held constant). For a stiff solid (aluminium: c_d ~ 6 km/s) under a slow
+  weakly compressible fluid this saves the fluid ~ dt / dt_solid rate evaluations per step; a
+  rigid solid (``stable_dt() = inf``) takes one sub-step per span.
+
+  The solid's clock runs half a fluid step behind the fluid's, so that the force made from
+  the positions at t^k acts on the solid over ``[t^k - dt_{k-1}/2, t^k + dt_k/2]``, centred on
+  t^k (a serial staggered scheme with the structure shifted by half a step; the surface used
+  for the contact at t^k is predicted over the lag from the solid's velocity). Holding f^k
+  over ``[t^k, t^k + dt]`` instead would delay the reaction on the solid by dt / 2, a negative
+  damping that makes plate modes with ``omega dt`` near 1 grow (measured on the
+  hydrostatic-plate scene: its 1.4 kHz mode, e-folding in ~0.1 s). The first step spans
+  dt / 2, the last ``dt / 2 + dt``, so both clocks start and end together. With
+  ``policy="global"`` the two clocks stay equal and each solid step is one fluid step: the
+  plain leap-frog of the coupled system.
+
+``dt_contact`` is :meth:`coupling.contact.PenaltyContact.stable_dt`, ``2 dt_c / sqrt(0.5
+SLSFAC SFS SFM)``. The ``dt_c`` of eq 33 is, by default, the first coupled step's dt (the
+paper's "initial solution time step"); it then stays fixed, and the contact limit keeps the
+later steps below ``beta * 2 dt_c / sqrt(0.5 SLSFAC SFS SFM)`` (8.9 dt_c with the defaults),
+so the penalty springs stay stable whatever the fluid does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coupling.contact import ContactSettings, PenaltyContact, check_initial_overlap
+from coupling.protocols import Probe, SurfaceTopology
+
+__all__ = ["POLICIES", "CouplerSettings", "run_staggered"]
+
+#: time-step policies of :class:`CouplerSettings`
+POLICIES = ("global", "subcycle")
+
+FLUID_KIND = 0  # fluid_sph.state.FLUID (not imported: the coupler does not need the fluid)
+
+
+def _positive(owner: str, name: str, value, unit: str, meaning: str) -> float:
+    """value as a float in (0, inf), or ValueError naming the parameter, value and range."""
+    try:
+        v = float(value)
+        ok = math.isfinite(v) and v > 0.0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok or isinstance(value, bool):
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is outside the allowed range (0, inf) {unit} ({meaning})"
+        )
+    return v
+
+
+@dataclass(frozen=True)
+class CouplerSettings:
+    """How the fluid and the solid are coupled, validated on construction.
+
+    Attributes:
+        contact: the penalty contact parameters (thickness, SLSFAC, SFS, SFM, ...). Its
+            ``dt_c`` is used only when ``dt_c == "contact"``.
+        policy: "global" (one dt = beta min(fluid, solid, contact), eq 35) or "subcycle"
+            (fluid dt = beta min(fluid, contact); the solid, half a fluid step behind, takes
+            ceil(dt / (beta dt_solid)) sub-steps per fluid step; see the module docstring).
+        dt_c: the time step of eq 33: "first_step" (default: the first coupled step's dt,
+            the paper's initial solution time step), "contact" (``contact.dt_c`` as given)
+            or a number of seconds > 0.
+        max_substeps: the most solid sub-steps allowed in one fluid step (policy
+            "subcycle"), >= 1; more means the solid is far stiffer than expected (check its
+            stable_dt) and the run stops with a ValueError rather than crawl.
+        check_overlap: refuse a start where the structure overlaps the initial fluid
+            (:func:`coupling.contact.check_initial_overlap`).
+        overlap_tolerance: allowed shortfall of a particle's initial gap below the contact
+            thickness, m, >= 0; None: 1e-3 thickness. A scene that starts its first layer
+            pre-compressed by the static penetration of the penalty springs allows that much.
+    """
+
+    contact: ContactSettings
+    policy: str = "global"
+    dt_c: float | str = "first_step"
+    max_substeps: int = 100_000
+    check_overlap: bool = True
+    overlap_tolerance: float | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.contact, ContactSettings):
+            raise ValueError(
+                f"CouplerSettings.contact must be a coupling.contact.ContactSettings, got "
+                f"{type(self.contact).__name__}"
+            )
+        if self.policy not in POLICIES:
+            raise ValueError(
+                f"CouplerSettings.policy = {self.policy!r} is not one of {POLICIES} "
+                "(global: one dt for fluid and solid, eq 35; subcycle: solid sub-steps)"
+            )
+        if isinstance(self.dt_c, str):
+            if self.dt_c not in ("first_step", "contact"):
+                raise ValueError(
+                    f"CouplerSettings.dt_c = {self.dt_c!r} must be 'first_step', 'contact' or "
+                    "a time step in (0, inf) s (eq 33)"
+                )
+        else:
+            v = _positive("CouplerSettings", "dt_c", self.dt_c, "s", "time step of eq 33")
+            object.__setattr__(self, "dt_c", v)
+        m = self.max_substeps
+        if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
+            raise ValueError(
+                f"CouplerSettings.max_substeps = {m!r} is outside the allowed range: an "
+                "integer >= 1 (solid sub-steps per fluid step)"
+            )
+        object.__setattr__(self, "max_substeps", int(m))
+        tol = self.overlap_tolerance
+        if tol is not None:
+            try:
+                ok = math.isfinite(float(tol)) and float(tol) >= 0.0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValueError(
+                    f"CouplerSettings.overlap_tolerance = {tol!r} is outside the allowed range "
+                    "[0, inf) m (None: 1e-3 contact thickness)"
+                )
+            object.__setattr__(self, "overlap_tolerance", float(tol))
+
+    @classmethod
+    def from_spacing(
+        cls,
+        dp: float,
+        *,
+        policy: str = "global",
+        thickness: float | None = None,
+        dt_c: float | str = "first_step",
+        max_substeps: int = 100_000,
+        check_overlap: bool = True,
+        overlap_tolerance: float | None = None,
+        **contact_kwargs,
+    ) -> CouplerSettings:
+        """Settings for particles of spacing dp (m): thickness dp / 2 unless given.
+
+        ``contact_kwargs`` go to :class:`ContactSettings` (slsfac, sfs, sfm, band_below, ...).
+        With ``dt_c="first_step"`` the contact's own dt_c is a placeholder (1 s), replaced on
+        the first step.
+        """
+        dp = _positive("CouplerSettings.from_spacing", "dp", dp, "m", "particle spacing")
+        th = 0.5 * dp if thickness is None else thickness
+        dtc0 = dt_c if not isinstance(dt_c, str) else 1.0
+        contact = ContactSettings(thickness=th, dt_c=dtc0, **contact_kwargs)
+        return cls(
+            contact=contact,
+            policy=policy,
+            dt_c=dt_c,
+            max_substeps=max_substeps,
+            check_overlap=check_overlap,
+            overlap_tolerance=overlap_tolerance,
+        )
+
+
+def _topology(solid) -> SurfaceTopology:
+    """The solid's wetted surface as a SurfaceTopology (a look-alike is converted/validated)."""
+    topo = solid.surface()
+    if isinstance(topo, SurfaceTopology):
+        return topo
+    try:
+        seg, mass, n = topo.segments, topo.segment_mass, topo.n_nodes
+    except AttributeError:
+        raise ValueError(
+            f"solid.surface() of {type(solid).__name__} returned a {type(topo).__name__}; "
+            "expected a coupling.protocols.SurfaceTopology"
+        ) from None
+    return SurfaceTopology(seg, mass, int(n), getattr(topo, "name", "solid"))
+
+
+def _check_inputs(fluid, solid, settings, t_end, dt_scale):
+    if not isinstance(settings, CouplerSettings):
+        raise ValueError(
+            f"settings must be a coupling.coupler.CouplerSettings, got {type(settings).__name__}"
+        )
+    t_end = _positive("run_staggered", "t_end", t_end, "s", "end time")
+    try:
+        beta = float(dt_scale)
+    except (TypeError, ValueError):
+        beta = math.nan
+    if not (math.isfinite(beta) and 0.0 < beta <= 1.0):
+        raise ValueError(
+            f"run_staggered.dt_scale (beta) = {dt_scale!r} is outside the allowed range (0, 1] "
+            "(eq 35)"
+        )
+    dim = int(fluid.cfg.dim)
+    if int(solid.dim) != dim:
+        raise ValueError(f"the solid has dim {solid.dim} but the fluid has dim {dim}")
+    topo = _topology(solid)
+    seg_dim = 2 if topo.segments.shape[1] == 2 else 3
+    if seg_dim != dim:
+        raise ValueError(
+            f"the solid's wetted segments have {topo.segments.shape[1]} nodes (dim {seg_dim}) "
+            f"but the fluid has dim {dim}: use 2-node lines in 2D, 4-node quads in 3D"
+        )
+    return t_end, beta, topo
+
+
+def run_staggered(
+    fluid,
+    solid,
+    settings: CouplerSettings,
+    t_end: float,
+    dt_scale: float,
+    observer: Callable[[Any], None] | None = None,
+) -> dict:
+    """Advance a fluid and a solid together to ``t_end`` by the sequential staggered scheme.
+
+    Exchange, per step k (fluid and solid both at time t^k):
+
+    1. ``fluid.compute_rates()``: neighbour search and SPH rates at level k (the fluid
+       reorders its particles here, so everything below uses the new order).
+    2. ``solid.surface_state()``: the wetted surface nodes x^k (policy "subcycle": the
+       solid is half a step behind, and x^k = x + (dt_{k-1} / 2) v is predicted from its
+       positions and half-step velocities).
+    3. ``dt``: ``beta * min(fluid.stable_dt(), contact.stable_dt()[, solid.stable_dt()])``
+       by the policy, from the fluid's rates before the contact forces are added (the
+       contact springs are limited by their own candidate). On the first step, with
+       ``dt_c="first_step"``, the contact's dt_c of eq 33 is set to this dt.
+    4. contact forces from the particle positions x^k against the surface at level k
+       (:meth:`coupling.contact.PenaltyContact.compute`, fluid particles only).
+    5. ``fluid.add_forces(particle_forces)``: the contact forces join the level-k rates.
+    6. ``solid.apply_surface_forces(node_forces)``: the reaction, held during the advance.
+    7. ``fluid.advance(dt)``: leap-frog to k+1 (then the fluid's guards).
+    8. ``solid.advance(dt)`` (policy "global"), or (policy "subcycle") n sub-steps
+       ``solid.advance(span / n)``, ``n = ceil(span / (beta solid.stable_dt()))``, over the
+       span from ``t^k - dt_{k-1}/2`` to ``t^k + dt_k/2`` (the first step: dt / 2; the last:
+       up to t^{k+1}).
+    9. ``observer(Probe(t^{k+1}, k+1, fluid=, solid=, contact_force=))`` with
+       ``contact_force`` the total force of the fluid on the solid during the step (N; N/m
+       in 2D); the probe also carries the step's :class:`~coupling.contact.ContactResult`
+       as the attribute ``contact`` (node forces, contacts, penetrations). With policy
+       "subcycle" the solid's clock is then at ``t^{k+1} - dt_k / 2`` (equal at the end).
+
+    Before the first step the observer sees the initial state (step 0, with the contact
+    force of the initial positions), and the initial overlap is checked.
+
+    Args:
+        fluid: a :class:`fluid_sph.solver.FluidSolver` (or an object with its verbs).
+        solid: any :class:`coupling.protocols.SolidSolver`.
+        settings: :class:`CouplerSettings`.
+        t_end: end time, s (> 0); the loop stops at the first step reaching it.
+        dt_scale: beta of eq 35, in (0, 1].
+        observer: called with a :class:`coupling.protocols.Probe` at the start and after every step.
+
+    Returns:
+        Loop info: ``policy``, ``steps`` (coupled steps), ``solid_steps`` (solid advances),
+        ``substeps_max``, ``dt_first_s``, ``dt_min_s``, ``dt_max_s``, ``dt_c_s`` (eq 33),
+        ``contacts_max`` (most particles in contact at once), ``penetration_max_m`` (deepest
+        -l, eq 31), ``contact_stiffness_max_N_m``, ``dt_limit_counts`` (how often each
+        candidate set the step) and ``coupler_timings_s`` (wall time in fluid, contact,
+        solid, observer).
+
+    Raises:
+        ValueError: bad settings, t_end or dt_scale; fluid and solid of different dims; a
+            solid without wetted segments; a structure overlapping the initial fluid (the
+            count and the worst particle are named); more sub-steps than
+            ``settings.max_substeps``.
+        fluid_sph.solver.SimulationUnstable: from the fluid's guards.
+    """
+    t_end, beta, topo = _check_inputs(fluid, solid, settings, t_end, dt_scale)
+
+    cs = settings.contact
+    if not isinstance(settings.dt_c, str):
+        cs = dataclasses.replace(cs, dt_c=settings.dt_c)
+    contact = PenaltyContact(topo, cs)
+    dt_c_pending = settings.dt_c == "first_step"
+    state = fluid.state
+    x_nodes, _ = solid.surface_state()
+    if settings.check_overlap:
+        fl = state.kind == FLUID_KIND
+        tol = settings.overlap_tolerance
+        check_initial_overlap(state.x, x_nodes, topo, cs.thickness, fluid=fl, tolerance=tol)
+
+    timings = {"fluid": 0.0, "contact": 0.0, "solid": 0.0, "observer": 0.0}
+    limits = {"fluid": 0, "solid": 0, "contact": 0}
+    info = {
+        "steps": 0,
+        "solid_steps": 0,
+        "substeps_max": 0,
+        "dt_first": math.nan,
+        "dt_min": math.inf,
+        "dt_max": 0.0,
+        "contacts_max": 0,
+        "penetration_max": 0.0,
+        "stiffness_max": 0.0,
+    }
+
+    def notify(res, step):
+        if observer is None:
+            return
+        t0 = _time.perf_counter()
+        probe = Probe(
+            fluid.time, step, fluid=fluid, solid=solid, contact_force=res.total_force.copy(),
+            contact=res,
+        )
+        observer(probe)
+        timings["observer"] += _time.perf_counter() - t0
+
+    if observer is not None:
+        res0 = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+        notify(res0, 0)
+
+    eps = 1e-12 * max(1.0, t_end)
+    subcycle = settings.policy == "subcycle"
+    lag = 0.0  # how far the solid's clock is behind the fluid's, s (subcycle: dt / 2)
+    step = 0
+    while fluid.time < t_end - eps:
+        # 1. fluid rates at level k (the fluid may reorder its particles)
+        t0 = _time.perf_counter()
+        fluid.compute_rates()
+        t1 = _time.perf_counter()
+        # 2. the wetted surface at level k (subcycle: predicted over the solid's lag)
+        x_nodes, v_nodes = solid.surface_state()
+        if lag > 0.0:
+            x_nodes = x_nodes + lag * v_nodes
+        # 3. the step
+        dt_f = float(fluid.stable_dt())
+        dt_s = float(solid.stable_dt())
+        if dt_c_pending:
+            first = dt_f if subcycle else min(dt_f, dt_s)
+            contact.update_dt_c(beta * first)
+            dt_c_pending = False
+        dt_k = contact.stable_dt()
+        cands = {"fluid": dt_f, "contact": dt_k}
+        if not subcycle:
+            cands["solid"] = dt_s
+        who = min(cands, key=cands.get)
+        dt = beta * cands[who]
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(
+                f"step {step}: no finite positive time step (candidates {cands} s); a rigid "
+                "solid needs a fluid that limits the step"
+            )
+        limits[who] += 1
+        # the solid's span this step: global dt; subcycle from t^k - lag to t^k + dt / 2
+        # (to t^k + dt on the last step, which brings both clocks to the end together)
+        last = fluid.time + dt >= t_end - eps
+        span = dt if not subcycle else lag + (dt if last else 0.5 * dt)
+        n_sub = 1
+        if subcycle and math.isfinite(dt_s):
+            n_sub = max(1, math.ceil(span / (beta * dt_s) - 1e-9))
+            if n_sub > settings.max_substeps:
+                raise ValueError(
+                    f"step {step}: the solid needs {n_sub} sub-steps over {span:.4g} s "
+                    f"(solid stable dt {dt_s:.4g} s), more than CouplerSettings.max_substeps "
+                    f"= {settings.max_substeps}; use policy 'global' or raise max_substeps"
+                )
+        # 4. contact forces: particles x^k against the surface at level k
+        state = fluid.state
+        res = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+        t2 = _time.perf_counter()
+        # 5.-6. the forces both ways
+        fluid.add_forces(res.particle_forces)
+        solid.apply_surface_forces(res.node_forces)
+        # 7. fluid to level k+1
+        t3 = _time.perf_counter()
+        fluid.advance(dt)
+        t4 = _time.perf_counter()
+        # 8. the solid over its span, in one step or n_sub sub-steps
+        h = span / n_sub
+        for _ in range(n_sub):
+            solid.advance(h)
+        lag = 0.5 * dt if subcycle and not last else 0.0
+        t5 = _time.perf_counter()
+        timings["fluid"] += (t1 - t0) + (t4 - t3)
+        timings["contact"] += t2 - t1
+        timings["solid"] += t5 - t4
+        step += 1
+        info["steps"] = step
+        info["solid_steps"] += n_sub
+        info["substeps_max"] = max(info["substeps_max"], n_sub)
+        if step == 1:
+            info["dt_first"] = dt
+        info["dt_min"] = min(info["dt_min"], dt)
+        info["dt_max"] = max(info["dt_max"], dt)
+        info["contacts_max"] = max(info["contacts_max"], res.n_contacts)
+        info["penetration_max"] = max(info["penetration_max"], res.max_penetration)
+        if res.n_contacts:
+            info["stiffness_max"] = max(info["stiffness_max"], float(res.stiffness.max()))
+        # 9. what happened
+        notify(res, step)
+
+    return {
+        "policy": settings.policy,
+        "steps": info["steps"],
+        "solid_steps": info["solid_steps"],
+        "substeps_max": info["substeps_max"],
+        "dt_min_s": info["dt_min"] if info["steps"] else math.nan,
+        "dt_max_s": info["dt_max"] if info["steps"] else math.nan,
+        "dt_first_s": info["dt_first"],
+        "dt_c_s": contact.settings.dt_c,
+        "contacts_max": info["contacts_max"],
+        "penetration_max_m": info["penetration_max"],
+        "contact_stiffness_max_N_m": info["stiffness_max"],
+        "dt_limit_counts": dict(limits),
+        "coupler_timings_s": dict(timings),
+    }
