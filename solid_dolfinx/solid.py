@@ -287,6 +287,8 @@ class ElasticSolid:
         self._u_own, self._v_own, self._f_own = self._ua[:nd], self._va[:nd], self._fa[:nd]
         self.W0 = fem.functionspace(msh, ("DG", 0))
         self.von_mises = fem.Function(self.W0, name="von_mises")
+        #: the held surface forces (contact reaction or pressure), N (N/m in 2D), for output
+        self.surface_force = fem.Function(self.V, name="surface_force")
 
     def _build_operators(self, chunk: int = 8192) -> None:
         dim = self.dim
@@ -619,7 +621,8 @@ class ElasticSolid:
         return vm
 
     def write_fields(self, t: float | None = None) -> Path | None:
-        """Append displacement, velocity (half step) and von Mises stress at time t.
+        """Append displacement, velocity (half step), von Mises stress and the held nodal
+        surface forces (the fluid's contact forces in a coupled run) at time t.
 
         Writes the XDMF (+ .h5) file set at construction or by :meth:`set_output`; readable
         by ParaView. Collective. Returns the file path (None if no output is set).
@@ -636,6 +639,10 @@ class ElasticSolid:
         self._xdmf.write_function(self.u, t)
         self._xdmf.write_function(self.v, t)
         self._xdmf.write_function(self.von_mises, t)
+        n = self._f_surf.size  # owned dofs come first in the local array
+        self.surface_force.x.array[:n] = self._f_surf
+        self.surface_force.x.scatter_forward()
+        self._xdmf.write_function(self.surface_force, t)
         return self._output
 
     def close(self) -> None:
