@@ -132,6 +132,8 @@ def cmd_sweep(args) -> int:
     base = _overrides(args)
     axes = []
     for it in args.vary:
+        if "=" not in it:
+            raise ParameterError(f"--vary expects NAME=V1,V2,..., got {it!r}")
         k, vals = it.split("=", 1)
         axes.append((k.strip().replace("-", "_"), [s for s in vals.split(",") if s]))
     rows = []

@@ -248,3 +248,21 @@ def test_symmetry_planes_hold_a_column_like_walls():
     assert abs(r["p_bed_relative_error"]) < 0.02, r
     s = res.summary
     assert s["particles"]["fluid"] == 400
+
+
+def test_cli_sweep_runs_every_case_and_tabulates(tmp_path):
+    cmd = [sys.executable, "-m", "fsi", "sweep", "dam-break", "--dp", "0.04", "--t-end", "0.02",
+           "--vary", "h_factor=1.1,1.3", "--out", str(tmp_path)]  # fmt: skip
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    rows = json.loads((tmp_path / "sweep.json").read_text())
+    assert [r["case"] for r in rows] == ["h_factor=1.1", "h_factor=1.3"]
+    assert all(r["status"] == "completed" and r["wall_time_s"] > 0 for r in rows)
+    for r in rows:
+        s = json.loads((tmp_path / r["case"] / "summary.json").read_text())
+        assert s["parameters"]["h_factor"] == float(r["case"].split("=")[1])
+    # a bad value in any case is refused before the first case runs
+    bad = cmd[:-4] + ["--vary", "h_factor=1.1,0.5", "--out", str(tmp_path / "bad")]
+    p = subprocess.run(bad, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 2 and "h_factor" in p.stderr
+    assert not (tmp_path / "bad").exists()
