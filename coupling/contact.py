@@ -50,6 +50,7 @@ import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import numba
 import numpy as np
 
 from coupling import contact_kernels as ck
@@ -453,15 +454,18 @@ class PenaltyContact:
         gap = np.empty(npart)
         dist = np.empty(npart)
         normal = np.empty((npart, self.dim))
-        kernel = ck.nearest_segments
+        threads = numba.get_num_threads()
         if npart < PARALLEL_MIN_PARTICLES:
-            kernel = ck.nearest_segments_serial
-        kernel(
-            xp, active, xn, self.topology.segments, lo, hi, origin, cell, ncell, start,
-            items, not brute_force, s.contact_range, s.search_radius, 1e-10 * s.contact_range,
-            s.ls_iterations, s.newton_tol, s.newton_max_iter,
-            seg, kind, xi, gap, dist, normal,
-        )  # fmt: skip
+            numba.set_num_threads(1)
+        try:
+            ck.nearest_segments(
+                xp, active, xn, self.topology.segments, lo, hi, origin, cell, ncell, start,
+                items, not brute_force, s.contact_range, s.search_radius,
+                1e-10 * s.contact_range, s.ls_iterations, s.newton_tol, s.newton_max_iter,
+                seg, kind, xi, gap, dist, normal,
+            )  # fmt: skip
+        finally:
+            numba.set_num_threads(threads)
         return Projection(seg, kind, xi[:, : self.dim - 1], gap, dist, normal), xi
 
     def compute(

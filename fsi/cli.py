@@ -95,7 +95,7 @@ def _print_summary(summary: dict, out) -> None:
 
 
 def cmd_run(args) -> int:
-    from . import api, runner
+    from . import runner
 
     mod = scenes.get(args.scene)
     values = resolve(mod.PARAMS, _overrides(args))
@@ -105,7 +105,6 @@ def cmd_run(args) -> int:
     if runner._rank() == 0:
         _print_summary(res.summary, sys.stdout)
         print(f"[fsi] outputs in {out}/ (summary.json, history.csv, history.png, particles.xdmf)")
-    del api
     return 0 if res.ok else 3
 
 

@@ -225,3 +225,37 @@ def shepard_pressure(fluid, point: np.ndarray) -> float:
 
     wk = w(r[sel], cfg.h, cfg.kernel, cfg.dim) * s.m[fl][sel] / s.rho[fl][sel]
     return float((wk * s.p[fl][sel]).sum() / wk.sum())
+
+
+def clamped_plate(
+    *, dim, length, thickness, hx, hy, width, youngs_modulus, poisson_ratio, density, gravity,
+    damping, formulation,
+):  # fmt: skip
+    """The paper's plate: an ElasticSolid clamped at both ends, wetted on top (DOLFINx).
+
+    In 3D the slice of ``width`` m has roller sides (no y displacement), so that it
+    reproduces plane strain. Self weight along -axis dim-1 with ``gravity`` m/s^2.
+    """
+    import solid_dolfinx as sd
+
+    if dim == 2:
+        tm = sd.plate_mesh(length, thickness, hx, hy)
+        rollers = None
+    else:
+        tm = sd.plate_mesh(length, thickness, hx, hy, width=width, element_size_w=min(hx, width))
+        rollers = {"front": 1, "back": 1}
+    g = np.zeros(dim)
+    g[-1] = -gravity
+    return sd.ElasticSolid(
+        tm,
+        youngs_modulus=youngs_modulus,
+        poisson_ratio=poisson_ratio,
+        density=density,
+        wetted="top",
+        clamped=["left", "right"],
+        rollers=rollers,
+        gravity=g,
+        damping=damping,
+        formulation=formulation,
+        name="plate",
+    )

@@ -176,27 +176,12 @@ def _elastic(v: dict, dim: int, width: float):
     L, t = v["plate_length"], v["plate_thickness"]
     hx, hy = v["element_size_x"], v["element_size_y"]
     sd.validate_material(v["youngs_modulus"], v["poisson_ratio"], v["solid_density"])
-    if dim == 2:
-        tm = sd.plate_mesh(L, t, hx, hy)
-        rollers = None
-    else:
-        tm = sd.plate_mesh(L, t, hx, hy, width=width, element_size_w=min(hx, width))
-        rollers = {"front": 1, "back": 1}
-    gravity = np.zeros(dim)
-    gravity[-1] = -v["gravity"]
-    return sd.ElasticSolid(
-        tm,
-        youngs_modulus=v["youngs_modulus"],
-        poisson_ratio=v["poisson_ratio"],
-        density=v["solid_density"],
-        wetted="top",
-        clamped=["left", "right"],
-        rollers=rollers,
-        gravity=gravity,
-        damping=v["solid_damping"],
+    return common.clamped_plate(
+        dim=dim, length=L, thickness=t, hx=hx, hy=hy, width=width,
+        youngs_modulus=v["youngs_modulus"], poisson_ratio=v["poisson_ratio"],
+        density=v["solid_density"], gravity=v["gravity"], damping=v["solid_damping"],
         formulation=v["formulation"],
-        name="plate",
-    )
+    )  # fmt: skip
 
 
 def _rigid(v: dict, dim: int, width: float):

@@ -24,6 +24,8 @@ import numpy as np
 from fsi.params import Param, ParameterError
 from fsi.scene import Gauge, Reference, Scene
 
+from . import common
+
 PARAMS: list[Param] = [
     Param("dim", 2, "-", "spatial dimension: 2 (plane strain) or 3 (slice)", choices=(2, 3)),
     Param("length", 1.0, "m", "span between the clamped ends", low=0.0, low_open=True),
@@ -123,28 +125,15 @@ def build(values: dict) -> Scene:
 
     sd.validate_material(v["youngs_modulus"], v["poisson_ratio"], v["density"])
     if dim == 2:
-        tm = sd.plate_mesh(L, t, hx, hy)
-        gravity = [0.0, -v["gravity"]]
-        rollers = None
         mid = np.array([0.5 * L, 0.5 * t])
     else:
-        tm = sd.plate_mesh(L, t, hx, hy, width=W, element_size_w=min(hx, W))
-        gravity = [0.0, 0.0, -v["gravity"]]
-        rollers = {"front": 1, "back": 1}
         mid = np.array([0.5 * L, 0.5 * W, 0.5 * t])
-    solid = sd.ElasticSolid(
-        tm,
-        youngs_modulus=v["youngs_modulus"],
-        poisson_ratio=v["poisson_ratio"],
-        density=v["density"],
-        wetted="top",
-        clamped=["left", "right"],
-        rollers=rollers,
-        gravity=gravity,
-        damping=v["damping"],
+    solid = common.clamped_plate(
+        dim=dim, length=L, thickness=t, hx=hx, hy=hy, width=W,
+        youngs_modulus=v["youngs_modulus"], poisson_ratio=v["poisson_ratio"],
+        density=v["density"], gravity=v["gravity"], damping=v["damping"],
         formulation=v["formulation"],
-        name="plate",
-    )
+    )  # fmt: skip
     x0, _ = solid.surface_state()
     f_top = pressure_forces(x0, solid.surface().segments, v["pressure"])
     f_top.setflags(write=False)
