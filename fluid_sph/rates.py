@@ -1,4 +1,4 @@
-"""The SPH rates (physics terms), one gather loop: each particle writes only its own entries.
+"""The SPH rates (physics terms): every pair evaluated once, race-free by tile colouring.
 
 For particle i (sums over neighbours j within the kernel support, grad = grad_i W_ij):
 
@@ -24,29 +24,40 @@ eta^2 = 0.01 h^2. Boundary (wall) particles get drho/dt and de/dt from fluid nei
 (no gravity), which the integrator does not apply but which sums to the fluid force on a
 wall or structure. Wall-wall pairs are skipped.
 
-All arrays are in cell order ("local + halo"); rates are computed for entries whose
-``active`` flag is set (local particles), halo entries are read only.
+All arrays are in cell order ("local + halo"); rates are written for entries whose
+``active`` flag is set (local particles). Halo entries take part in the pairs but their
+own rates are neither complete nor written.
 
-Implementation (for speed; the physics is that of the plain gather loop above, to rounding):
+Implementation (for speed; the physics is that of the plain gather loop in
+``benchmarks/bench_rates.py``, to rounding):
 
-1. The inputs are copied once into a packed record per particle (``_NR`` float64: position,
-   velocity, m, rho, P/rho^2, c, m/rho, 1/rho or 0 for walls) and into separate x/y/z arrays
-   for the search; in 2D z = v_z = 0.
-2. Per particle, the candidates of the ``(2 reach + 1)^(dim - 1)`` contiguous cell rows are
-   tested without branches (``_scan``): blocks of 4 candidates give a 4-bit mask of
-   "r^2 < support^2, j != i" (and, for a wall particle, "j is fluid"), whose set bits are
-   appended to the neighbour list through a 16-entry table. Rows whose cells all lie beyond
-   the support in y/z are skipped. The neighbour set and its order are exactly those of the
-   plain loop.
-3. The pair terms run over that list in one loop without branches (``_pair_sums``): the
-   kernel derivative is written with max(., 0) so that it vanishes outside its support, the
-   three reciprocals 1/r, 1/(r^2 + eta^2) and 1/(rho_i + rho_j) come from one division, the
-   "approaching pairs only" test is min(v_ij . x_ij, 0), and ``error_model="numpy"`` removes
-   the zero-division checks, so LLVM vectorises the loop. That loop alone is compiled with
-   fastmath flags {reassoc, contract, nsz, arcp} (summation order of the five sums, FMA);
-   the density difference rho_j - rho_i of the diffusion term is formed outside them
-   (``_psi``), so no cancellation is reassociated. ``tests/test_rates_consistency.py`` checks
-   the result against a plain all-pairs reference to 1e-9 relative.
+1. Every term above is antisymmetric or symmetric in (i, j), so in 3D each pair is
+   evaluated once and added to both particles (half-shell search): from particle i, the
+   cell rows ahead of it (dz > 0; dz = 0 and dy > 0) and, in its own row, the entries
+   after it (``_rates_pairs``). In 2D, at about 20 neighbours, the gather form is faster:
+   each particle sums over all its neighbours and writes only its own entries
+   (``_rates_gather``). Both share the per-pair arithmetic (``_pair``).
+2. In 3D, races are excluded by colouring, not locks: a pair reaches at most ``reach``
+   cell layers ahead in z and ``reach`` to either side in y, so tiles of ``reach``
+   layers in z by ``reach`` rows in y, taken in 6 colours (z-tile mod 2, y-tile mod 3),
+   never write the same particle within one colour. Each colour is one parallel loop over
+   its tiles. The order of the sums does not depend on the number of threads.
+3. Inputs are packed once into a record per particle (``_NR`` float64: position,
+   velocity, m, rho, P/rho^2, c, and 1/rho, negative for walls) and into x/y/z arrays for
+   the search; in 2D z = v_z = 0.
+4. The search tests 4 candidates at a time with one vector compare (``fluid_sph.simd``)
+   and appends the hits through a 16-entry table; rows whose cells all lie beyond the
+   support are skipped. The neighbour set is exactly that of the plain loop.
+5. The 3D pair terms (``_pair_terms``) first copy the neighbours' records into a contiguous
+   buffer, then run one loop without branches that LLVM vectorises: the kernel
+   derivative is written with max(., 0) so that it vanishes outside its support, the
+   reciprocals 1/r, 1/(r^2 + eta^2) and 1/(rho_i + rho_j) come from one division, the
+   "approaching pairs only" test is min(v_ij . x_ij, 0). That loop is compiled with
+   fastmath flags {reassoc, contract, nsz, arcp}; the density difference rho_j - rho_i of
+   the diffusion term is formed outside them (``_psi``), so no cancellation is
+   reassociated. It returns particle i's sums and leaves the j-side terms in a buffer that
+   ``_scatter`` adds to the neighbours. ``tests/test_rates_consistency.py`` checks the
+   result against a plain all-pairs reference to 1e-9 relative.
 
 A degenerate input (two particles at the same position, rho = 0) gives inf/NaN in the rates,
 which the solver's guards report, rather than a ZeroDivisionError.
@@ -59,17 +70,26 @@ import math
 import numpy as np
 from numba import njit, prange, uint64
 
+from .simd import mask4, store4
+
 FLUID = 0
 
-#: fields of the packed per-particle record
-_NR = 12
-_X, _VX, _M, _RHO, _PR2, _C, _VOL, _IRHO = 0, 3, 6, 7, 8, 9, 10, 11
+#: fields of the packed per-particle record; _IRS is 1/rho for fluid, -1/rho for walls
+_NR = 11
+_X, _VX, _M, _RHO, _PR2, _C, _IRS = 0, 3, 6, 7, 8, 9, 10
+#: per-particle sums: a_x, a_y, a_z, drho/dt, de/dt
+_NA = 5
 #: fastmath flags of the pair loop (no 'afn', no 'nnan'/'ninf': NaN still propagates)
 _FM = {"reassoc", "contract", "nsz", "arcp"}
-#: particles per prange task
+#: initial capacity of the per-task neighbour buffers (not a power of two: the rows of the
+#: (fields, capacity) buffers would share cache sets)
+_CAP0 = 600
+#: particles per prange task of the gather form
 _NCHUNK = 256
+#: 'no particle to exclude' for _scan (the half-shell rows never contain i)
+_NO_SELF = np.uint64(2**64 - 1)
 
-#: compaction tables for blocks of 4 candidates: _LUT[4 b + k] is the position of the k-th set
+#: compaction table for blocks of 4 candidates: _LUT[4 b + k] is the position of the k-th set
 #: bit of the 4-bit mask b (0 past the last one), _POP[b] the number of set bits
 _LUT = np.zeros(64, dtype=np.uint64)
 _POP = np.zeros(16, dtype=np.uint64)
@@ -85,13 +105,91 @@ def _psi(rhoj, rhoi, hyd):
     return (rhoj - rhoi) + hyd
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FM)
-def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, ddi, ghc, gx, gy, gz, two_mu_i, ah):
-    """Sums over the m neighbours buf[:m] of the particle whose record starts at R[bi].
+@njit(cache=True, error_model="numpy")
+def _scan(X, Y, Z, FL, wall, lo, hi, ui, xi, yi, zi, s2, buf, m):
+    """Append the j in [lo, hi), j != ui, with |x_i - x_j|^2 < s2 (fluid j only if
+    ``wall``) to buf[m:]; returns the new count.
 
-    Returns (ax, ay, az, drho, de) without gravity. ddi = 2 delta h C (0 for a wall particle),
-    two_mu_i = 2 mu / rho_i, ah = alpha h.
+    Blocks of 4 candidates give a 4-bit mask (simd.mask4) whose set bits are appended
+    through _LUT/_POP (simd.store4). Reads up to 3 entries past hi (the arrays are padded)
+    and writes up to 3 past the new count (buf has room).
     """
+    for b in range((hi - lo + uint64(3)) // uint64(4)):
+        j0 = lo + uint64(4) * b
+        msk = mask4(X, Y, Z, j0, xi, yi, zi, s2)
+        if wall:  # a wall particle skips wall-wall pairs
+            for k in range(4):
+                msk &= ~(uint64(not FL[j0 + uint64(k)]) << uint64(k))
+        rem = hi - j0
+        if rem < uint64(4):
+            msk &= (uint64(1) << rem) - uint64(1)
+        d = ui - j0  # wraps (huge) for ui < j0
+        if d < uint64(4):
+            msk &= ~(uint64(1) << d)
+        store4(buf, m, _LUT, msk * uint64(4), j0)
+        m += _POP[msk]
+    return m
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
+def _pair(
+    dxx, dyy, dzz, vxij, vyij, vzij, rhoi, rhoj, prs, csum, irs, tmu, kernel, invh, wfac,
+    eta2, ghc, gx, gy, gz, ah,
+):  # fmt: skip
+    """The terms of one pair (x_ij, v_ij) = (dxx.., vxij..); prs = P_i/rho_i^2 + P_j/rho_j^2,
+    csum = c_i + c_j, irs = the record's 1/rho_j (negative for a wall j), tmu = 2 mu / rho_i.
+
+    Returns (cont, fpsi, irf, ep, tx, ty, tz), with which particle i gets
+    drho/dt += m_j (cont - dd_i irf fpsi), 2 de/dt += m_j ep, dv/dt += m_j t, and j gets
+    drho/dt += m_i (cont + dd_j irf_i fpsi), 2 de/dt += m_i ep, dv/dt -= m_i t:
+    cont = fr v_ij.x_ij (eq 9), fpsi = fr psi r^2/(r^2 + eta^2) (diffusion), irf = 1/rho_j
+    for fluid j else 0, ep = qa v_ij.x_ij - qb |v_ij|^2 (eq 11 + viscous dissipation),
+    t = qb v_ij - qa x_ij (eqs 10, 12, 13), qa = fr (prs + Pi_ij), qb = B_ij / m_j.
+    """
+    r2 = dxx * dxx + dyy * dyy + dzz * dzz
+    r = math.sqrt(r2)
+    r2e = r2 + eta2
+    rsum = rhoi + rhoj
+    p = r2e * rsum
+    rin = 1.0 / (r * p)
+    inv_r = rin * p  # 1 / r
+    rr = rin * r  # 1 / ((r^2 + eta^2) (rho_i + rho_j))
+    inv_r2e = rr * rsum  # 1 / (r^2 + eta^2)
+    # kernel derivative df/dq at q = r/h (eqs 3-5), zero beyond the support
+    q = r * invh
+    if kernel == 0:
+        t = max(2.0 - q, 0.0)
+        dsh = (-3.0 + 2.25 * q) * q if q <= 1.0 else -0.75 * t * t
+    elif kernel == 1:
+        t1 = max(2.5 - q, 0.0)
+        t2 = max(1.5 - q, 0.0)
+        t3 = max(0.5 - q, 0.0)
+        dsh = -4.0 * t1 * t1 * t1 + 20.0 * t2 * t2 * t2 - 40.0 * t3 * t3 * t3
+    else:
+        t = max(2.0 - q, 0.0)
+        dsh = -10.0 * q * t * t * t
+    fr = wfac * dsh * inv_r  # grad_i W_ij = fr * x_ij
+    vdotx = vxij * dxx + vyij * dyy + vzij * dzz
+    g = r2 * inv_r2e  # r^2 / (r^2 + eta^2)
+    # density diffusion, psi_ij = rho_j - rho_i + rho0 g.x_ij / C^2 (psi_ji = -psi_ij)
+    psi = _psi(rhoj, rhoi, ghc * (gx * dxx + gy * dyy + gz * dzz))
+    fpsi = fr * g * psi
+    # P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij (approaching pairs only), times fr
+    qa = fr * (prs - ah * csum * min(vdotx, 0.0) * rr)
+    # B_ij / m_j = 2 mu (x_ij . grad) / (rho_i rho_j (r^2 + eta^2)) (Morris viscosity)
+    qb = tmu * abs(irs) * g * fr
+    v2 = vxij * vxij + vyij * vyij + vzij * vzij
+    ep = qa * vdotx - qb * v2
+    return (
+        fr * vdotx, fpsi, max(irs, 0.0), ep,
+        qb * vxij - qa * dxx, qb * vyij - qa * dyy, qb * vzij - qa * dzz,
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", fastmath=_FM)
+def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah):
+    """Sums over all m neighbours buf[:m] of the particle whose record starts at R[bi]
+    (the gather form, used in 2D): (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity."""
     xi = R[bi]
     yi = R[bi + 1]
     zi = R[bi + 2]
@@ -101,6 +199,9 @@ def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, ddi, ghc, gx, gy, gz, tw
     rhoi = R[bi + _RHO]
     pri = R[bi + _PR2]
     ci = R[bi + _C]
+    iri = abs(R[bi + _IRS])
+    ddi = dd if R[bi + _IRS] > 0.0 else 0.0  # density diffusion, fluid-fluid pairs only
+    tmu = two_mu * iri
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -108,172 +209,117 @@ def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, ddi, ghc, gx, gy, gz, tw
     den = 0.0
     for k in range(m):
         bj = _NR * buf[k]
-        dxx = xi - R[bj]
-        dyy = yi - R[bj + 1]
-        dzz = zi - R[bj + 2]
-        r2 = dxx * dxx + dyy * dyy + dzz * dzz
-        r = math.sqrt(r2)
         mj = R[bj + _M]
-        rhoj = R[bj + _RHO]
-        r2e = r2 + eta2
-        rsum = rhoi + rhoj
-        p = r2e * rsum
-        rin = 1.0 / (r * p)
-        inv_r = rin * p  # 1 / r
-        rr = rin * r  # 1 / ((r^2 + eta^2) (rho_i + rho_j))
-        inv_r2e = rr * rsum  # 1 / (r^2 + eta^2)
-        # kernel derivative df/dxi at q = r/h (eqs 3-5), zero beyond the support
-        q = r * invh
-        if kernel == 0:
-            t = max(2.0 - q, 0.0)
-            dsh = (-3.0 + 2.25 * q) * q if q <= 1.0 else -0.75 * t * t
-        elif kernel == 1:
-            t1 = max(2.5 - q, 0.0)
-            t2 = max(1.5 - q, 0.0)
-            t3 = max(0.5 - q, 0.0)
-            dsh = -4.0 * t1 * t1 * t1 + 20.0 * t2 * t2 * t2 - 40.0 * t3 * t3 * t3
-        else:
-            t = max(2.0 - q, 0.0)
-            dsh = -10.0 * q * t * t * t
-        fr = wfac * dsh * inv_r  # grad = fr * x_ij
-        f = mj * fr
-        vxij = vxi - R[bj + 3]
-        vyij = vyi - R[bj + 4]
-        vzij = vzi - R[bj + 5]
-        vdotx = vxij * dxx + vyij * dyy + vzij * dzz
-        g = r2 * inv_r2e  # r^2 / (r^2 + eta^2)
-        # continuity (eq 9) + density diffusion (fluid-fluid; R[_IRHO] = 0 for walls)
-        psi = _psi(rhoj, rhoi, ghc * (gx * dxx + gy * dyy + gz * dzz))
-        dr += f * (vdotx - ddi * psi * g * R[bj + _IRHO])
-        # P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij, Pi_ij for approaching pairs only
-        vneg = min(vdotx, 0.0)
-        a_ij = pri + R[bj + _PR2] - ah * (ci + R[bj + _C]) * vneg * rr
-        # m_j B_ij (Morris viscosity)
-        bm = two_mu_i * g * fr * R[bj + _VOL]
-        v2 = vxij * vxij + vyij * vyij + vzij * vzij
-        s = f * a_ij
-        den += s * vdotx - bm * v2
-        ax += bm * vxij - s * dxx
-        ay += bm * vyij - s * dyy
-        az += bm * vzij - s * dzz
-    return ax, ay, az, dr, 0.5 * den
+        cont, fpsi, irf, ep, tx, ty, tz = _pair(
+            xi - R[bj], yi - R[bj + 1], zi - R[bj + 2], vxi - R[bj + 3], vyi - R[bj + 4],
+            vzi - R[bj + 5], rhoi, R[bj + _RHO], pri + R[bj + _PR2], ci + R[bj + _C],
+            R[bj + _IRS], tmu, kernel, invh, wfac, eta2, ghc, gx, gy, gz, ah,
+        )  # fmt: skip
+        dr += mj * (cont - ddi * irf * fpsi)
+        den += mj * ep
+        ax += mj * tx
+        ay += mj * ty
+        az += mj * tz
+    return ax, ay, az, dr, den
 
 
 @njit(cache=True, error_model="numpy")
-def _scan(X, Y, Z, lo, hi, ui, xi, yi, zi, s2, buf, m):
-    """Append the j != ui in [lo, hi) with |x_i - x_j|^2 < s2 to buf[m:]; returns the count.
+def _gather(R, buf, m, G):
+    """G[f, k] = field f of the record of particle buf[k], k < m."""
+    for k in range(m):
+        bj = _NR * buf[k]
+        for f in range(_NR):
+            G[f, k] = R[bj + f]
 
-    Branch-free: blocks of 4 candidates give a 4-bit mask, whose set bits are appended
-    through _LUT/_POP (4 unconditional stores). Reads up to 3 entries past hi (the arrays
-    are padded) and writes up to 3 past the new count (buf has room).
+
+@njit(cache=True, error_model="numpy", fastmath=_FM)
+def _pair_terms(R, buf, m, bi, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah, G, T):
+    """Pair terms of the particle whose record starts at R[bi] with its m half-shell
+    neighbours buf[:m] (the symmetric form, used in 3D).
+
+    Returns i's sums (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity. For each pair k
+    leaves in T[:, k] what particle j receives, before the factor m_i: the acceleration
+    vector with its sign for i (j gets -m_i T[0:3, k]), drho/dt (m_i T[3, k]) and 2 de/dt
+    (m_i T[4, k] / 2). dd = 2 delta h C, two_mu = 2 mu, ah = alpha h. The neighbours'
+    records are first copied into G (fields, k): with contiguous operands and results
+    LLVM vectorises the loop.
     """
-    for b in range((hi - lo + uint64(3)) // uint64(4)):
-        j0 = lo + uint64(4) * b
-        msk = uint64(0)
-        for k in range(4):
-            j = j0 + uint64(k)
-            dx = xi - X[j]
-            dy = yi - Y[j]
-            dz = zi - Z[j]
-            msk |= uint64(dx * dx + dy * dy + dz * dz < s2) << uint64(k)
-        rem = hi - j0
-        if rem < uint64(4):
-            msk &= (uint64(1) << rem) - uint64(1)
-        d = ui - j0  # wraps (huge) for ui < j0
-        if d < uint64(4):
-            msk &= ~(uint64(1) << d)
-        b4 = msk * uint64(4)
-        buf[m] = j0 + _LUT[b4]
-        buf[m + uint64(1)] = j0 + _LUT[b4 + uint64(1)]
-        buf[m + uint64(2)] = j0 + _LUT[b4 + uint64(2)]
-        buf[m + uint64(3)] = j0 + _LUT[b4 + uint64(3)]
-        m += _POP[msk]
-    return m
+    _gather(R, buf, m, G)
+    xi = R[bi]
+    yi = R[bi + 1]
+    zi = R[bi + 2]
+    vxi = R[bi + 3]
+    vyi = R[bi + 4]
+    vzi = R[bi + 5]
+    rhoi = R[bi + _RHO]
+    pri = R[bi + _PR2]
+    ci = R[bi + _C]
+    iri = abs(R[bi + _IRS])
+    fluid_i = 1.0 if R[bi + _IRS] > 0.0 else 0.0
+    ddi = dd * fluid_i  # density diffusion, fluid-fluid pairs only
+    ddj = dd * iri * fluid_i  # j side: dd m_i / rho_i, over m_i
+    tmu = two_mu * iri
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    dr = 0.0
+    den = 0.0
+    for k in range(m):
+        mj = G[_M, k]
+        rhoj = G[_RHO, k]
+        cont, fpsi, irf, ep, tx, ty, tz = _pair(
+            xi - G[0, k], yi - G[1, k], zi - G[2, k], vxi - G[3, k], vyi - G[4, k],
+            vzi - G[5, k], rhoi, rhoj, pri + G[_PR2, k], ci + G[_C, k], G[_IRS, k], tmu,
+            kernel, invh, wfac, eta2, ghc, gx, gy, gz, ah,
+        )  # fmt: skip
+        dr += mj * (cont - ddi * irf * fpsi)
+        den += mj * ep
+        ax += mj * tx
+        ay += mj * ty
+        az += mj * tz
+        T[0, k] = tx
+        T[1, k] = ty
+        T[2, k] = tz
+        T[3, k] = cont + ddj * irf * rhoj * fpsi  # irf rho_j: 1 for a fluid j, else 0
+        T[4, k] = ep
+    return ax, ay, az, dr, den
 
 
 @njit(cache=True, error_model="numpy")
-def _scan_wall(X, Y, Z, FL, lo, hi, ui, xi, yi, zi, s2, buf, m):
-    """As _scan, keeping fluid particles only (a wall particle skips wall-wall pairs)."""
-    for b in range((hi - lo + uint64(3)) // uint64(4)):
-        j0 = lo + uint64(4) * b
-        msk = uint64(0)
-        for k in range(4):
-            j = j0 + uint64(k)
-            dx = xi - X[j]
-            dy = yi - Y[j]
-            dz = zi - Z[j]
-            msk |= uint64((dx * dx + dy * dy + dz * dz < s2) & FL[j]) << uint64(k)
-        rem = hi - j0
-        if rem < uint64(4):
-            msk &= (uint64(1) << rem) - uint64(1)
-        d = ui - j0
-        if d < uint64(4):
-            msk &= ~(uint64(1) << d)
-        b4 = msk * uint64(4)
-        buf[m] = j0 + _LUT[b4]
-        buf[m + uint64(1)] = j0 + _LUT[b4 + uint64(1)]
-        buf[m + uint64(2)] = j0 + _LUT[b4 + uint64(2)]
-        buf[m + uint64(3)] = j0 + _LUT[b4 + uint64(3)]
-        m += _POP[msk]
-    return m
+def _scatter(A, buf, m, T, mi):
+    """Add the j-side terms T[:, k] (see _pair_terms) of particle i (mass mi) to A[buf[k]]."""
+    hm = 0.5 * mi
+    for k in range(m):
+        j = buf[k]
+        A[j, 0] -= mi * T[0, k]
+        A[j, 1] -= mi * T[1, k]
+        A[j, 2] -= mi * T[2, k]
+        A[j, 3] += mi * T[3, k]
+        A[j, 4] += hm * T[4, k]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def compute_rates(
-    xs,
-    vs,
-    ms,
-    rhos,
-    pr2s,
-    cs,
-    kinds,
-    active,
-    cell_start,
-    origin,
-    cell,
-    counts,
-    reach,
-    kernel,
-    h,
-    support,
-    wfac,
-    mu,
-    alpha,
-    delta,
-    gvec,
-    rho0,
-    c0,
-    acc,
-    drho,
-    de,
-):
-    """Rates of every active particle, written at the same (sorted) index.
-
-    Args:
-        xs, vs: (N, dim) positions (m) and velocities (m/s), in cell order.
-        ms, rhos: (N,) mass (kg), density (kg/m^3). pr2s: (N,) P/rho^2. cs: (N,) sound speed.
-        kinds: (N,) int8, 0 = fluid, >0 = boundary. active: (N,) bool, compute rates for these.
-        cell_start: (n_cells + 1,) from the counting sort. origin (3,), cell (m), counts (3,).
-        reach: cells per support radius. kernel: kernel id. h: smoothing length (m).
-        support: support radius (m). wfac: sigma_d / h^(dim+1).
-        mu: dynamic viscosity Pa s. alpha: artificial viscosity. delta: density diffusion.
-        gvec: (3,) gravity m/s^2. rho0, c0: reference density and sound speed.
-        acc: (N, dim) out, m/s^2. drho: (N,) out, kg/m^3/s. de: (N,) out, J/kg/s.
-    """
+def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
+    """Packed copies: x/y/z for the search (padded for the blocks of 4), fluid flags, the
+    records for the pair terms, and zeroed per-particle sums A (N, _NA)."""
     n = xs.shape[0]
     dim = xs.shape[1]
-    # packed copies: x/y/z for the search, one record per particle for the pair terms
-    X = np.zeros(n + 4)  # padded for the blocks of 4 in _scan
-    Y = np.zeros(n + 4)
-    Z = np.zeros(n + 4)
-    FL = np.zeros(n + 4, dtype=np.bool_)
+    X = np.empty(n + 4)
+    Y = np.empty(n + 4)
+    Z = np.empty(n + 4)
+    FL = np.empty(n + 4, dtype=np.bool_)
+    for k in range(n, n + 4):
+        X[k] = 0.0
+        Y[k] = 0.0
+        Z[k] = 0.0
+        FL[k] = False
     R = np.empty(_NR * n)
+    A = np.empty((n, _NA))
     for i in prange(n):
         b = _NR * i
         X[i] = xs[i, 0]
         Y[i] = xs[i, 1]
-        if dim == 3:
-            Z[i] = xs[i, 2]
+        Z[i] = xs[i, 2] if dim == 3 else 0.0
         fl = kinds[i] == FLUID
         FL[i] = fl
         for d in range(3):
@@ -283,37 +329,172 @@ def compute_rates(
         R[b + _RHO] = rhos[i]
         R[b + _PR2] = pr2s[i]
         R[b + _C] = cs[i]
-        R[b + _VOL] = ms[i] / rhos[i]
-        R[b + _IRHO] = 1.0 / rhos[i] if fl else 0.0
-    inv = 1.0 / cell
-    s2 = support * support
-    eta2 = 0.01 * h * h
-    invh = 1.0 / h
+        R[b + _IRS] = 1.0 / rhos[i] if fl else -1.0 / rhos[i]
+        for k in range(_NA):
+            A[i, k] = 0.0
+    return X, Y, Z, FL, R, A
+
+
+@njit(cache=True)
+def _constants(dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0):
+    """Loop constants: 1/cell, support^2, eta^2 = 0.01 h^2, 1/h, dd = 2 delta h C,
+    rho0/C^2, gravity (z = 0 in 2D), 2 mu, alpha h, and the margin for the rounding of
+    the cell assignment."""
+    return (
+        1.0 / cell, support * support, 0.01 * h * h, 1.0 / h,
+        2.0 * delta * h * c0 if delta > 0.0 else 0.0, rho0 / (c0 * c0),
+        gvec[0], gvec[1], gvec[2] if dim == 3 else 0.0,
+        2.0 * mu if mu > 0.0 else 0.0, alpha * h if alpha > 0.0 else 0.0, 1e-7 * cell,
+    )  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_pairs(
+    xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
+    kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+):  # fmt: skip
+    """compute_rates in the symmetric form: each pair once, tiles in colours (3D)."""
+    dim = xs.shape[1]
+    X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
+    inv, s2, eta2, invh, dd, ghc, gx, gy, gz, two_mu, ah, eps = _constants(
+        dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0
+    )
     nz_reach = reach if dim == 3 else 0
-    dd = 2.0 * delta * h * c0 if delta > 0.0 else 0.0
-    ghc = rho0 / (c0 * c0)
-    gx = gvec[0]
-    gy = gvec[1]
-    gz = gvec[2] if dim == 3 else 0.0
-    two_mu = 2.0 * mu if mu > 0.0 else 0.0
-    ah = alpha * h if alpha > 0.0 else 0.0
-    eps = 1e-7 * cell  # margin for the rounding of the cell assignment
-    nx = counts[0]
-    ny = counts[1]
-    nzc = counts[2]
-    ox = origin[0]
-    oy = origin[1]
-    oz = origin[2]
+    nx, ny, nzc = counts[0], counts[1], counts[2]
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    # tiles of `reach` cell layers: outer axis z (3D) or y (2D), 2 colours; inner axis y
+    # (3D only), 3 colours
+    if dim == 3:
+        n_outer = (nzc + reach - 1) // reach
+        n_inner = (ny + reach - 1) // reach
+        c_inner = 3
+    else:
+        n_outer = (ny + reach - 1) // reach
+        n_inner = 1
+        c_inner = 1
+    n_rows = (2 * reach + 1) * (2 * reach + 1)
+    for colour in range(2 * c_inner):
+        p_out = colour % 2
+        p_in = colour // 2
+        no = (n_outer - p_out + 1) // 2
+        ni = (n_inner - p_in + c_inner - 1) // c_inner
+        for t in prange(no * ni):
+            so = p_out + 2 * (t // ni)
+            si = p_in + c_inner * (t % ni)
+            if dim == 3:
+                za = so * reach
+                zb = min(za + reach, nzc)
+                ya = si * reach
+                yb = min(ya + reach, ny)
+            else:
+                za = 0
+                zb = 1
+                ya = so * reach
+                yb = min(ya + reach, ny)
+            cap = _CAP0
+            buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
+            G = np.empty((_NR, cap))
+            T = np.empty((_NA, cap))
+            row_lo = np.empty(n_rows, dtype=np.uint64)
+            row_hi = np.empty(n_rows, dtype=np.uint64)
+            for zr in range(za, zb):
+                for yr in range(ya, yb):
+                    row = nx * (yr + ny * zr)
+                    for i in range(cell_start[row], cell_start[row + nx]):
+                        xi = X[i]
+                        yi = Y[i]
+                        zi = Z[i]
+                        fx = (xi - ox) * inv
+                        fy = (yi - oy) * inv
+                        fz = (zi - oz) * inv
+                        cx = min(max(int(fx), 0), nx - 1)
+                        cy = min(max(int(fy), 0), ny - 1)
+                        cz = 0
+                        if dim == 3:
+                            cz = min(max(int(fz), 0), nzc - 1)
+                        x0 = max(cx - reach, 0)
+                        x1 = min(cx + reach, nx - 1)
+                        # the half-shell rows: their ranges first, then the scan
+                        nr = 0
+                        total = uint64(0)
+                        for dz in range(0, nz_reach + 1):
+                            z = cz + dz
+                            if z >= nzc:
+                                continue
+                            # distance from x_i to the plane of cells z (0 for its own)
+                            tz = 0.0
+                            if dz > 0:
+                                tz = max((z - fz) * cell - eps, 0.0)
+                            for dy in range(-reach if dz > 0 else 0, reach + 1):
+                                y = cy + dy
+                                if y < 0 or y >= ny:
+                                    continue
+                                ty = 0.0
+                                if dy > 0:
+                                    ty = max((y - fy) * cell - eps, 0.0)
+                                elif dy < 0:
+                                    ty = max((fy - y - 1) * cell - eps, 0.0)
+                                if ty * ty + tz * tz >= s2:  # the row is beyond the support
+                                    continue
+                                base = nx * (y + ny * z)
+                                lo = uint64(cell_start[base + x0])
+                                hi = uint64(cell_start[base + x1 + 1])
+                                if dy == 0 and dz == 0:  # own row: the entries after i
+                                    lo = uint64(i + 1)
+                                if hi > lo:
+                                    row_lo[nr] = lo
+                                    row_hi[nr] = hi
+                                    nr += 1
+                                    total += hi - lo
+                        if total > uint64(cap):
+                            cap = 2 * total + 75
+                            buf = np.empty(cap + 8, dtype=np.uint64)
+                            G = np.empty((_NR, cap))
+                            T = np.empty((_NA, cap))
+                        wall_i = not FL[i]
+                        m = uint64(0)
+                        for r in range(nr):
+                            m = _scan(
+                                X, Y, Z, FL, wall_i, row_lo[r], row_hi[r], _NO_SELF, xi, yi, zi,
+                                s2, buf, m,
+                            )  # fmt: skip
+                        ax, ay, az, dr, den = _pair_terms(
+                            R, buf, m, _NR * i, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz,
+                            two_mu, ah, G, T,
+                        )  # fmt: skip
+                        A[i, 0] += ax
+                        A[i, 1] += ay
+                        A[i, 2] += az
+                        A[i, 3] += dr
+                        A[i, 4] += 0.5 * den
+                        _scatter(A, buf, m, T, ms[i])
+    _finish(A, FL, active, gx, gy, gz, acc, drho, de)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_gather(
+    xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
+    kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+):  # fmt: skip
+    """compute_rates in the gather form: each particle sums over all its neighbours and
+    writes only its own entries (2D)."""
+    n = xs.shape[0]
+    dim = xs.shape[1]
+    X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
+    inv, s2, eta2, invh, dd, ghc, gx, gy, gz, two_mu, ah, eps = _constants(
+        dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0
+    )
+    nz_reach = reach if dim == 3 else 0
+    nx, ny, nzc = counts[0], counts[1], counts[2]
+    ox, oy, oz = origin[0], origin[1], origin[2]
     for c in prange(_NCHUNK):
-        buf = np.empty(n + 4, dtype=np.uint64)  # neighbour indices of one particle
+        buf = np.empty(n + 8, dtype=np.uint64)  # neighbour indices of one particle
         for i in range((n * c) // _NCHUNK, (n * (c + 1)) // _NCHUNK):
             if not active[i]:
                 continue
-            ui = uint64(i)
             xi = X[i]
             yi = Y[i]
             zi = Z[i]
-            fluid_i = FL[i]
             fx = (xi - ox) * inv
             fy = (yi - oy) * inv
             fz = (zi - oz) * inv
@@ -324,12 +505,12 @@ def compute_rates(
                 cz = min(max(int(fz), 0), nzc - 1)
             x0 = max(cx - reach, 0)
             x1 = min(cx + reach, nx - 1)
+            wall_i = not FL[i]
             m = uint64(0)
             for dz in range(-nz_reach, nz_reach + 1):
                 z = cz + dz
                 if z < 0 or z >= nzc:
                     continue
-                # distance from x_i to the plane of cells z (0 for its own plane)
                 tz = 0.0
                 if dz > 0:
                     tz = max((z - fz) * cell - eps, 0.0)
@@ -349,24 +530,58 @@ def compute_rates(
                     base = nx * (y + ny * z)
                     lo = uint64(cell_start[base + x0])
                     hi = uint64(cell_start[base + x1 + 1])
-                    if fluid_i:
-                        m = _scan(X, Y, Z, lo, hi, ui, xi, yi, zi, s2, buf, m)
-                    else:
-                        m = _scan_wall(X, Y, Z, FL, lo, hi, ui, xi, yi, zi, s2, buf, m)
-            bi = _NR * i
+                    m = _scan(X, Y, Z, FL, wall_i, lo, hi, uint64(i), xi, yi, zi, s2, buf, m)
             ax, ay, az, dr, den = _pair_sums(
-                R, buf, m, bi, kernel, invh, wfac, eta2, dd if fluid_i else 0.0, ghc,
-                gx, gy, gz, two_mu / rhos[i], ah,
-            )  # fmt: skip
-            drho[i] = dr
-            de[i] = den
-            if fluid_i:
-                acc[i, 0] = ax + gx
-                acc[i, 1] = ay + gy
-                if dim == 3:
-                    acc[i, 2] = az + gz
-            else:  # walls: fluid force per unit wall mass, no gravity (not integrated)
-                acc[i, 0] = ax
-                acc[i, 1] = ay
-                if dim == 3:
-                    acc[i, 2] = az
+                R, buf, m, _NR * i, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah
+            )
+            A[i, 0] = ax
+            A[i, 1] = ay
+            A[i, 2] = az
+            A[i, 3] = dr
+            A[i, 4] = 0.5 * den
+    _finish(A, FL, active, gx, gy, gz, acc, drho, de)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _finish(A, FL, active, gx, gy, gz, acc, drho, de):
+    """Rates of the active entries from the sums A; gravity for fluid particles. Walls get
+    the fluid force per unit wall mass, no gravity (they are not integrated)."""
+    dim = acc.shape[1]
+    for i in prange(A.shape[0]):
+        if not active[i]:
+            continue
+        drho[i] = A[i, 3]
+        de[i] = A[i, 4]
+        fl = 1.0 if FL[i] else 0.0
+        acc[i, 0] = A[i, 0] + fl * gx
+        acc[i, 1] = A[i, 1] + fl * gy
+        if dim == 3:
+            acc[i, 2] = A[i, 2] + fl * gz
+
+
+def compute_rates(
+    xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
+    kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+):  # fmt: skip
+    """Rates of every active particle, written at the same (sorted) index.
+
+    Args:
+        xs, vs: (N, dim) positions (m) and velocities (m/s), in cell order.
+        ms, rhos: (N,) mass (kg), density (kg/m^3). pr2s: (N,) P/rho^2. cs: (N,) sound speed.
+        kinds: (N,) int8, 0 = fluid, >0 = boundary. active: (N,) bool, write rates for these.
+        cell_start: (n_cells + 1,) from the counting sort. origin (3,), cell (m), counts (3,).
+        reach: cells per support radius. kernel: kernel id. h: smoothing length (m).
+        support: support radius (m). wfac: sigma_d / h^(dim+1).
+        mu: dynamic viscosity Pa s. alpha: artificial viscosity. delta: density diffusion.
+        gvec: (3,) gravity m/s^2. rho0, c0: reference density and sound speed.
+        acc: (N, dim) out, m/s^2. drho: (N,) out, kg/m^3/s. de: (N,) out, J/kg/s.
+
+    The symmetric form (each pair once) is used in 3D, where it is about 1.2x faster at
+    56 neighbours; the gather form in 2D, where it is about 1.15x faster at 20
+    (``benchmarks/bench_rates.py``). Both give the same rates to rounding.
+    """
+    form = _rates_pairs if xs.shape[1] == 3 else _rates_gather
+    form(
+        xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
+        kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+    )  # fmt: skip

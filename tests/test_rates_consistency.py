@@ -191,3 +191,24 @@ def test_terms_are_significant():
             for a, b in zip(base, other, strict=True)
         ]
         assert max(changed) > 1e-6, (kw, changed)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_rates_do_not_depend_on_the_thread_count(dim):
+    # 3D: the colouring fixes the order of every sum; 2D: each particle sums its own list
+    import numba
+
+    s = scene(dim, seed=21)
+    h = 1.3 * s["dp"]
+    gvec = np.zeros(3)
+    gvec[dim - 1] = -9.81
+    saved = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = optimised(s, "cubic", h, 0.0015, 0.02, 0.1, gvec, 2)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = optimised(s, "cubic", h, 0.0015, 0.02, 0.1, gvec, 2)
+    finally:
+        numba.set_num_threads(saved)
+    for a, b in zip(one, many, strict=True):
+        np.testing.assert_array_equal(a, b)
