@@ -336,6 +336,17 @@ def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
 
 
 @njit(cache=True)
+def _gap(d, c, f, cell, eps):
+    """Distance (m) along one axis from a particle at cell coordinate f (position over cell
+    side) to the layer of cells c = its own + d; 0 for its own layer, less a rounding margin."""
+    if d > 0:
+        return max((c - f) * cell - eps, 0.0)
+    if d < 0:
+        return max((f - c - 1) * cell - eps, 0.0)
+    return 0.0
+
+
+@njit(cache=True)
 def _constants(dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0):
     """Loop constants: 1/cell, support^2, eta^2 = 0.01 h^2, 1/h, dd = 2 delta h C,
     rho0/C^2, gravity (z = 0 in 2D), 2 mu, alpha h, and the margin for the rounding of
@@ -422,18 +433,12 @@ def _rates_pairs(
                             if z >= nzc:
                                 continue
                             # distance from x_i to the plane of cells z (0 for its own)
-                            tz = 0.0
-                            if dz > 0:
-                                tz = max((z - fz) * cell - eps, 0.0)
+                            tz = _gap(dz, z, fz, cell, eps)
                             for dy in range(-reach if dz > 0 else 0, reach + 1):
                                 y = cy + dy
                                 if y < 0 or y >= ny:
                                     continue
-                                ty = 0.0
-                                if dy > 0:
-                                    ty = max((y - fy) * cell - eps, 0.0)
-                                elif dy < 0:
-                                    ty = max((fy - y - 1) * cell - eps, 0.0)
+                                ty = _gap(dy, y, fy, cell, eps)
                                 if ty * ty + tz * tz >= s2:  # the row is beyond the support
                                     continue
                                 base = nx * (y + ny * z)
@@ -511,20 +516,12 @@ def _rates_gather(
                 z = cz + dz
                 if z < 0 or z >= nzc:
                     continue
-                tz = 0.0
-                if dz > 0:
-                    tz = max((z - fz) * cell - eps, 0.0)
-                elif dz < 0:
-                    tz = max((fz - z - 1) * cell - eps, 0.0)
+                tz = _gap(dz, z, fz, cell, eps)
                 for dy in range(-reach, reach + 1):
                     y = cy + dy
                     if y < 0 or y >= ny:
                         continue
-                    ty = 0.0
-                    if dy > 0:
-                        ty = max((y - fy) * cell - eps, 0.0)
-                    elif dy < 0:
-                        ty = max((fy - y - 1) * cell - eps, 0.0)
+                    ty = _gap(dy, y, fy, cell, eps)
                     if ty * ty + tz * tz >= s2:  # the whole row is beyond the support
                         continue
                     base = nx * (y + ny * z)
