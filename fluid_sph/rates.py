@@ -49,15 +49,18 @@ Implementation (for speed; the physics is that of the plain gather loop in
    and appends the hits through a 16-entry table; rows whose cells all lie beyond the
    support are skipped. The neighbour set is exactly that of the plain loop.
 5. The 3D pair terms (``_pair_terms``) first copy the neighbours' records into a contiguous
-   buffer, then run one loop without branches that LLVM vectorises: the kernel
-   derivative is written with max(., 0) so that it vanishes outside its support, the
+   buffer, 4 records at a time with in-register transposes (``simd.make_gather4``), then
+   run one loop without branches that LLVM vectorises, compiled once per kernel (the
+   kernel id is a literal there, so no other kernel's branch is left in the loop): the
+   kernel derivative is written with max(., 0) so that it vanishes outside its support, the
    reciprocals 1/r, 1/(r^2 + eta^2) and 1/(rho_i + rho_j) come from one division, the
    "approaching pairs only" test is min(v_ij . x_ij, 0). That loop is compiled with
    fastmath flags {reassoc, contract, nsz, arcp}; the density difference rho_j - rho_i of
    the diffusion term is formed outside them (``_psi``), so no cancellation is
    reassociated. It returns particle i's sums and leaves the j-side terms in a buffer that
-   ``_scatter`` adds to the neighbours. ``tests/test_rates_consistency.py`` checks the
-   result against a plain all-pairs reference to 1e-9 relative.
+   ``_scatter`` adds to the neighbours, 4 at a time (``simd.make_scatter_add4``, with the
+   same multiply and add per entry as a scalar loop). ``tests/test_rates_consistency.py``
+   checks the result against a plain all-pairs reference to 1e-9 relative.
 
 A degenerate input (two particles at the same position, rho = 0) gives inf/NaN in the rates,
 which the solver's guards report, rather than a ZeroDivisionError.
@@ -68,9 +71,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange, uint64
+from numba import literally, njit, prange, uint64
 
-from .simd import mask4, store4
+from .simd import make_gather4, make_scatter_add4, mask4, store4
 
 FLUID = 0
 
@@ -79,6 +82,9 @@ _NR = 11
 _X, _VX, _M, _RHO, _PR2, _C, _IRS = 0, 3, 6, 7, 8, 9, 10
 #: per-particle sums: a_x, a_y, a_z, drho/dt, de/dt
 _NA = 5
+#: copies of 4 records into / weighted adds of 4 columns from the per-pair buffers
+_gather4 = make_gather4(_NR)
+_scatter_add4 = make_scatter_add4(_NA)
 #: fastmath flags of the pair loop (no 'afn', no 'nnan'/'ninf': NaN still propagates)
 _FM = {"reassoc", "contract", "nsz", "arcp"}
 #: initial capacity of the per-task neighbour buffers (not a power of two: the rows of the
@@ -137,7 +143,12 @@ def _pair(
     eta2, ghc, gx, gy, gz, ah,
 ):  # fmt: skip
     """The terms of one pair (x_ij, v_ij) = (dxx.., vxij..); prs = P_i/rho_i^2 + P_j/rho_j^2,
-    csum = c_i + c_j, irs = the record's 1/rho_j (negative for a wall j), tmu = 2 mu / rho_i.
+    csum = c_i + c_j, irs = the record's 1/rho_j (negative for a wall j), tmu = 2 mu / rho_i,
+    kernel = the kernel id (0 cubic, 1 quartic, 2 Wendland), a literal in the loops that
+    call this (numba.literally), so that each kernel gets its own loop with the other
+    kernels' branches pruned: with a run-time id LLVM evaluates all three and selects,
+    about 5 % slower. The callers branch on the id outside these loops, in the parallel
+    loop itself: behind a function of its own, not inlined, the call cost another 10 %.
 
     Returns (cont, fpsi, irf, ep, tx, ty, tz), with which particle i gets
     drho/dt += m_j (cont - dd_i irf fpsi), 2 de/dt += m_j ep, dv/dt += m_j t, and j gets
@@ -187,9 +198,13 @@ def _pair(
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FM)
-def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah):
-    """Sums over all m neighbours buf[:m] of the particle whose record starts at R[bi]
-    (the gather form, used in 2D): (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity."""
+def _pair_sums(kernel, R, buf, m, i, pc):
+    """Sums over all m neighbours buf[:m] of particle i (the gather form, used in 2D):
+    (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity. pc: the pair constants (invh, wfac,
+    eta2, dd, ghc, gx, gy, gz, two_mu, ah) of _constants. kernel: a literal (see _pair)."""
+    literally(kernel)
+    invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah = pc
+    bi = _NR * i
     xi = R[bi]
     yi = R[bi + 1]
     zi = R[bi + 2]
@@ -223,28 +238,27 @@ def _pair_sums(R, buf, m, bi, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two
     return ax, ay, az, dr, den
 
 
-@njit(cache=True, error_model="numpy")
-def _gather(R, buf, m, G):
-    """G[f, k] = field f of the record of particle buf[k], k < m."""
-    for k in range(m):
-        bj = _NR * buf[k]
-        for f in range(_NR):
-            G[f, k] = R[bj + f]
-
-
 @njit(cache=True, error_model="numpy", fastmath=_FM)
-def _pair_terms(R, buf, m, bi, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah, G, T):
-    """Pair terms of the particle whose record starts at R[bi] with its m half-shell
-    neighbours buf[:m] (the symmetric form, used in 3D).
+def _pair_terms(kernel, R, buf, m, i, pc, G, T):
+    """Pair terms of particle i with its m half-shell neighbours buf[:m] (the symmetric
+    form, used in 3D). pc: the pair constants (invh, wfac, eta2, dd, ghc, gx, gy, gz,
+    two_mu, ah) of _constants: dd = 2 delta h C, two_mu = 2 mu, ah = alpha h.
 
     Returns i's sums (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity. For each pair k
     leaves in T[:, k] what particle j receives, before the factor m_i: the acceleration
     vector with its sign for i (j gets -m_i T[0:3, k]), drho/dt (m_i T[3, k]) and 2 de/dt
-    (m_i T[4, k] / 2). dd = 2 delta h C, two_mu = 2 mu, ah = alpha h. The neighbours'
-    records are first copied into G (fields, k): with contiguous operands and results
-    LLVM vectorises the loop.
+    (m_i T[4, k] / 2). The neighbours' records are first copied into G (fields, k), 4 at a
+    time (simd.make_gather4; buf is padded to a multiple of 4 with i itself): with
+    contiguous operands and results LLVM vectorises the loop. kernel: a literal (see _pair).
     """
-    _gather(R, buf, m, G)
+    literally(kernel)
+    invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah = pc
+    for k in range(3):
+        buf[m + uint64(k)] = i
+    cap = uint64(G.shape[1])
+    for k in range(0, m, 4):
+        _gather4(R, buf, uint64(k), G, cap)
+    bi = _NR * i
     xi = R[bi]
     yi = R[bi + 1]
     zi = R[bi + 2]
@@ -286,22 +300,24 @@ def _pair_terms(R, buf, m, bi, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, tw
 
 
 @njit(cache=True, error_model="numpy")
-def _scatter(A, buf, m, T, mi):
-    """Add the j-side terms T[:, k] (see _pair_terms) of particle i (mass mi) to A[buf[k]]."""
-    hm = 0.5 * mi
-    for k in range(m):
+def _scatter(A, buf, m, T, w):
+    """A[buf[k], f] += w[f] T[f, k] for the m pairs: the j-side terms of _pair_terms, with
+    w = (-m_i, -m_i, -m_i, m_i, m_i / 2); 4 pairs at a time (simd.make_scatter_add4)."""
+    m4 = m & ~uint64(3)
+    cap = uint64(T.shape[1])
+    for k in range(0, m4, 4):
+        _scatter_add4(A, buf, uint64(k), T, cap, w)
+    for k in range(m4, m):
         j = buf[k]
-        A[j, 0] -= mi * T[0, k]
-        A[j, 1] -= mi * T[1, k]
-        A[j, 2] -= mi * T[2, k]
-        A[j, 3] += mi * T[3, k]
-        A[j, 4] += hm * T[4, k]
+        for f in range(_NA):
+            A[j, f] += w[f] * T[f, k]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
     """Packed copies: x/y/z for the search (padded for the blocks of 4), fluid flags, the
-    records for the pair terms, and zeroed per-particle sums A (N, _NA)."""
+    records for the pair terms (padded for simd's gather4), and zeroed per-particle sums
+    A (N, _NA)."""
     n = xs.shape[0]
     dim = xs.shape[1]
     X = np.empty(n + 4)
@@ -313,7 +329,8 @@ def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
         Y[k] = 0.0
         Z[k] = 0.0
         FL[k] = False
-    R = np.empty(_NR * n)
+    R = np.empty(_NR * n + 4)  # + the 3 float64 that simd's gather4 reads past a record
+    R[_NR * n :] = 0.0
     A = np.empty((n, _NA))
     for i in prange(n):
         b = _NR * i
@@ -370,6 +387,7 @@ def _rates_pairs(
     inv, s2, eta2, invh, dd, ghc, gx, gy, gz, two_mu, ah, eps = _constants(
         dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0
     )
+    pc = (invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah)
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
@@ -406,6 +424,7 @@ def _rates_pairs(
             buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
             G = np.empty((_NR, cap))
             T = np.empty((_NA, cap))
+            w = np.empty(_NA)  # the j-side weights of _scatter
             row_lo = np.empty(n_rows, dtype=np.uint64)
             row_hi = np.empty(n_rows, dtype=np.uint64)
             for zr in range(za, zb):
@@ -451,7 +470,7 @@ def _rates_pairs(
                                     row_hi[nr] = hi
                                     nr += 1
                                     total += hi - lo
-                        if total > uint64(cap):
+                        if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
                             cap = 2 * total + 75
                             buf = np.empty(cap + 8, dtype=np.uint64)
                             G = np.empty((_NR, cap))
@@ -463,16 +482,24 @@ def _rates_pairs(
                                 X, Y, Z, FL, wall_i, row_lo[r], row_hi[r], _NO_SELF, xi, yi, zi,
                                 s2, buf, m,
                             )  # fmt: skip
-                        ax, ay, az, dr, den = _pair_terms(
-                            R, buf, m, _NR * i, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz,
-                            two_mu, ah, G, T,
-                        )  # fmt: skip
+                        # the kernel id as a literal: one compiled loop per kernel (_pair)
+                        if kernel == 0:
+                            ax, ay, az, dr, den = _pair_terms(0, R, buf, m, i, pc, G, T)
+                        elif kernel == 1:
+                            ax, ay, az, dr, den = _pair_terms(1, R, buf, m, i, pc, G, T)
+                        else:
+                            ax, ay, az, dr, den = _pair_terms(2, R, buf, m, i, pc, G, T)
                         A[i, 0] += ax
                         A[i, 1] += ay
                         A[i, 2] += az
                         A[i, 3] += dr
                         A[i, 4] += 0.5 * den
-                        _scatter(A, buf, m, T, ms[i])
+                        w[0] = -ms[i]
+                        w[1] = -ms[i]
+                        w[2] = -ms[i]
+                        w[3] = ms[i]
+                        w[4] = 0.5 * ms[i]
+                        _scatter(A, buf, m, T, w)
     _finish(A, FL, active, gx, gy, gz, acc, drho, de)
 
 
@@ -489,6 +516,7 @@ def _rates_gather(
     inv, s2, eta2, invh, dd, ghc, gx, gy, gz, two_mu, ah, eps = _constants(
         dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0
     )
+    pc = (invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah)
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
@@ -528,9 +556,12 @@ def _rates_gather(
                     lo = uint64(cell_start[base + x0])
                     hi = uint64(cell_start[base + x1 + 1])
                     m = _scan(X, Y, Z, FL, wall_i, lo, hi, uint64(i), xi, yi, zi, s2, buf, m)
-            ax, ay, az, dr, den = _pair_sums(
-                R, buf, m, _NR * i, kernel, invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah
-            )
+            if kernel == 0:  # the kernel id as a literal (see _pair)
+                ax, ay, az, dr, den = _pair_sums(0, R, buf, m, i, pc)
+            elif kernel == 1:
+                ax, ay, az, dr, den = _pair_sums(1, R, buf, m, i, pc)
+            else:
+                ax, ay, az, dr, den = _pair_sums(2, R, buf, m, i, pc)
             A[i, 0] = ax
             A[i, 1] = ay
             A[i, 2] = az

@@ -11,8 +11,21 @@ x86-64 with AVX2; pairs of SSE2 operations otherwise).
   expression, so it selects exactly the same neighbours.
 * ``store4(buf, m, lut, b4, j0)``: ``buf[m:m+4] = lut[b4:b4+4] + j0``, one vector store.
 
-Neither checks bounds: the callers pad their arrays (4 entries past the last one read or
-written). ``tests/test_simd.py`` compares both with the scalar expressions.
+and two for moving per-particle records between the particle arrays and the contiguous
+per-pair buffers of the pair loop, 4 particles at a time, with 4 x 4 transposes in
+registers instead of one scalar store per field (the scalar copies were bound by the one
+store per cycle of the core):
+
+* ``make_gather4(nr)(R, buf, k, G, cap)``: ``G[f * cap + k + l] = R[nr * buf[k + l] + f]``
+  for l = 0..3 and f < nr (R holds records of nr float64, G is the flat (nr, cap) buffer).
+* ``make_scatter_add4(nf)(A, buf, k, T, cap, w)``:
+  ``A[buf[k + l], f] += w[f] * T[f * cap + k + l]`` for l = 0..3 and f < nf (A is (N, nf)
+  C-contiguous, T the flat (nf, cap) buffer, w (nf,)), each entry with one multiply and one
+  add, as the scalar loop; the buf[k:k+4] must differ.
+
+None checks bounds: the callers pad their arrays (entries read or written up to 4 past the
+last valid one; the gather reads up to 3 float64 past a record). ``tests/test_simd.py``
+compares each with its scalar expression.
 """
 
 from __future__ import annotations
@@ -22,6 +35,8 @@ from numba import types
 from numba.extending import intrinsic
 
 _I32 = ir.IntType(32)
+_I64 = ir.IntType(64)
+_V4D = ir.VectorType(ir.DoubleType(), 4)
 
 
 def _splat(builder, value, vty):
@@ -75,3 +90,120 @@ def store4(typingctx, buf, m, lut, b4, j0):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+def _data(context, builder, arr_type, arr):
+    """Pointer to the first element of an array argument."""
+    return context.make_array(arr_type)(context, builder, arr).data
+
+
+def _at(builder, ptr, offset, k=0):
+    """Pointer to ptr[offset + k], k a Python int."""
+    return builder.gep(ptr, [builder.add(offset, ir.Constant(_I64, k)) if k else offset])
+
+
+def _vec_at(builder, ptr, offset, k=0):
+    """The <4 x double> pointer to ptr[offset + k : offset + k + 4]."""
+    return builder.bitcast(_at(builder, ptr, offset, k), _V4D.as_pointer())
+
+
+def _shuffle(builder, a, b, lanes):
+    return builder.shuffle_vector(a, b, ir.Constant(ir.VectorType(_I32, 4), lanes))
+
+
+def _transpose4(builder, v0, v1, v2, v3):
+    """Rows of the 4 x 4 matrix whose columns are v0..v3 (lane f of row l is lane l of vf)."""
+    t0 = _shuffle(builder, v0, v1, [0, 4, 2, 6])
+    t1 = _shuffle(builder, v0, v1, [1, 5, 3, 7])
+    t2 = _shuffle(builder, v2, v3, [0, 4, 2, 6])
+    t3 = _shuffle(builder, v2, v3, [1, 5, 3, 7])
+    return (
+        _shuffle(builder, t0, t2, [0, 1, 4, 5]),
+        _shuffle(builder, t1, t3, [0, 1, 4, 5]),
+        _shuffle(builder, t0, t2, [2, 3, 6, 7]),
+        _shuffle(builder, t1, t3, [2, 3, 6, 7]),
+    )
+
+
+def make_gather4(nr):
+    """The gather of 4 records of ``nr`` float64 into columns of G; see module."""
+    groups = (nr + 3) // 4
+
+    @intrinsic
+    def gather4(typingctx, R, buf, k, G, cap):
+        sig = types.void(R, buf, k, G, cap)
+
+        def codegen(context, builder, signature, args):
+            Ra, bufa, kk, Ga, cc = args
+            at = signature.args
+            rdata = _data(context, builder, at[0], Ra)
+            bdata = _data(context, builder, at[1], bufa)
+            gdata = _data(context, builder, at[3], Ga)
+            recs = []  # recs[l][g]: fields 4g..4g+3 of record buf[k + l]
+            for lane in range(4):
+                base = builder.mul(
+                    builder.load(_at(builder, bdata, kk, lane)), ir.Constant(_I64, nr)
+                )
+                recs.append(
+                    [
+                        builder.load(_vec_at(builder, rdata, base, 4 * g), align=8)
+                        for g in range(groups)
+                    ]
+                )
+            for g in range(groups):
+                rows = _transpose4(builder, *(recs[lane][g] for lane in range(4)))
+                for f in range(min(4, nr - 4 * g)):
+                    off = builder.add(builder.mul(ir.Constant(_I64, 4 * g + f), cc), kk)
+                    builder.store(rows[f], _vec_at(builder, gdata, off), align=8)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return gather4
+
+
+def make_scatter_add4(nf):
+    """The weighted add of 4 columns of T to rows of A; see module."""
+    groups = nf // 4
+
+    @intrinsic
+    def scatter_add4(typingctx, A, buf, k, T, cap, w):
+        sig = types.void(A, buf, k, T, cap, w)
+
+        def codegen(context, builder, signature, args):
+            Aa, bufa, kk, Ta, cc, wa = args
+            at = signature.args
+            adata = _data(context, builder, at[0], Aa)
+            bdata = _data(context, builder, at[1], bufa)
+            tdata = _data(context, builder, at[3], Ta)
+            wdata = _data(context, builder, at[5], wa)
+            zero = ir.Constant(_I64, 0)
+            rows = []  # rows[f]: T[f, k:k+4]
+            for f in range(nf):
+                off = builder.add(builder.mul(ir.Constant(_I64, f), cc), kk)
+                rows.append(builder.load(_vec_at(builder, tdata, off), align=8))
+            cols = [[] for _ in range(4)]  # cols[l][g]: T[4g:4g+4, k + l]
+            wv = []
+            for g in range(groups):
+                for lane, c in enumerate(_transpose4(builder, *rows[4 * g : 4 * g + 4])):
+                    cols[lane].append(c)
+                wv.append(builder.load(_vec_at(builder, wdata, zero, 4 * g), align=8))
+            ws = [builder.load(_at(builder, wdata, zero, f)) for f in range(4 * groups, nf)]
+            for lane in range(4):
+                base = builder.mul(
+                    builder.load(_at(builder, bdata, kk, lane)), ir.Constant(_I64, nf)
+                )
+                for g in range(groups):
+                    p = _vec_at(builder, adata, base, 4 * g)
+                    add = builder.fmul(wv[g], cols[lane][g])
+                    builder.store(builder.fadd(builder.load(p, align=8), add), p, align=8)
+                for f in range(4 * groups, nf):
+                    p = _at(builder, adata, base, f)
+                    lane_f = builder.extract_element(rows[f], ir.Constant(_I32, lane))
+                    add = builder.fmul(ws[f - 4 * groups], lane_f)
+                    builder.store(builder.fadd(builder.load(p), add), p)
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return scatter_add4

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fluid_sph import neighbours
+from fluid_sph import neighbours, rates
 from fluid_sph.boundaries import box_walls, lattice
 from fluid_sph.eos import EOSParams, pressure, sound_speed
 from fluid_sph.kernels import SUPPORT, grad_w, kernel_id, sigma
@@ -212,3 +212,22 @@ def test_rates_do_not_depend_on_the_thread_count(dim):
         numba.set_num_threads(saved)
     for a, b in zip(one, many, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_dense_cluster_grows_the_per_pair_buffers():
+    # the scene squeezed to 0.35 of its size: the particles at the low-z end have nearly
+    # all their neighbours in the half shell ahead, far more than the initial capacity
+    s = scene(3, seed=5)
+    s["x"] = 0.35 * s["x"]
+    h = 1.3 * s["dp"]
+    gvec = np.array([0.0, 0.0, -9.81])
+    support = SUPPORT[kernel_id("cubic")] * h
+    grid, order, start, _ = neighbours.build(s["x"], support, 2)
+    xs = np.ascontiguousarray(s["x"][order])
+    nb = neighbours.count_neighbours(
+        xs, start, grid.origin, grid.cell, grid.counts, grid.reach, support
+    )
+    assert nb.max() > 2 * rates._CAP0
+    ref, scales = reference(s, "cubic", h, 0.0015, 0.02, 0.1, gvec)
+    got = optimised(s, "cubic", h, 0.0015, 0.02, 0.1, gvec, 2)
+    check(got, ref, scales)

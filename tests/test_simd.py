@@ -1,10 +1,11 @@
-"""The vector intrinsics of the neighbour search against their scalar expressions."""
+"""The vector intrinsics of the rates kernel against their scalar expressions."""
 
 import numpy as np
+import pytest
 from numba import njit, uint64
 
 from fluid_sph.rates import _LUT
-from fluid_sph.simd import mask4, store4
+from fluid_sph.simd import make_gather4, make_scatter_add4, mask4, store4
 
 
 @njit
@@ -58,3 +59,64 @@ def test_store4_writes_four_offset_indices():
         np.testing.assert_array_equal(
             buf[3 : 3 + len(bits)], 1000 + np.array(bits, dtype=np.uint64)
         )
+
+
+def _gather_all(nr):
+    gather4 = make_gather4(nr)
+
+    @njit
+    def run(R, buf, m, G):
+        for k in range(0, m, 4):
+            gather4(R, buf, uint64(k), G, uint64(G.shape[1]))
+
+    return run
+
+
+@pytest.mark.parametrize("nr", [4, 5, 8, 11])
+def test_gather4_copies_records_into_columns(nr):
+    """Every field of every gathered record lands in its column; nothing past the 4-wide
+    blocks is written, other columns stay as they were."""
+    rng = np.random.default_rng(nr)
+    n = 40
+    R = np.empty(nr * n + 3)  # the 3 float64 past the last record that may be read
+    R[: nr * n] = rng.normal(size=nr * n)
+    R[nr * n :] = np.nan
+    buf = rng.choice(n, 12, replace=False).astype(np.uint64)
+    buf[5] = n - 1  # the last record, read with its padding
+    cap = 23  # not a multiple of 4: rows of G start unaligned
+    G = np.full((nr, cap), -7.0)
+    _gather_all(nr)(R, buf, 12, G)
+    expected = np.array([[R[nr * int(b) + f] for b in buf] for f in range(nr)])
+    np.testing.assert_array_equal(G[:, :12], expected)
+    assert np.all(G[:, 12:] == -7.0)
+
+
+def _scatter_all(nf):
+    scatter_add4 = make_scatter_add4(nf)
+
+    @njit
+    def run(A, buf, m, T, w):
+        for k in range(0, m, 4):
+            scatter_add4(A, buf, uint64(k), T, uint64(T.shape[1]), w)
+
+    return run
+
+
+@pytest.mark.parametrize("nf", [4, 5, 7])
+def test_scatter_add4_matches_scalar_weighted_adds(nf):
+    """Bit for bit the scalar A[j, f] += w[f] * T[f, k] (one multiply, one add), and rows
+    not in buf are untouched."""
+    rng = np.random.default_rng(10 + nf)
+    n = 30
+    A = rng.normal(size=(n, nf))
+    ref = A.copy()
+    buf = rng.choice(n, 16, replace=False).astype(np.uint64)
+    T = rng.normal(size=(nf, 21))
+    w = rng.normal(size=nf)
+    _scatter_all(nf)(A, buf, 16, T, w)
+    for k in range(16):
+        for f in range(nf):
+            ref[buf[k], f] += w[f] * T[f, k]
+    np.testing.assert_array_equal(A, ref)
+    untouched = np.setdiff1d(np.arange(n), buf)
+    assert untouched.size > 0
