@@ -197,6 +197,18 @@ def _pair(
     )  # fmt: skip
 
 
+@njit(cache=True, inline="always")
+def _own(R, i):
+    """Particle i's record: x, y, z, v_x, v_y, v_z, rho, P/rho^2, c, 1/rho, and 1.0 for a
+    fluid particle (0.0 for a wall)."""
+    b = _NR * i
+    irs = R[b + _IRS]
+    return (
+        R[b], R[b + 1], R[b + 2], R[b + 3], R[b + 4], R[b + 5], R[b + _RHO], R[b + _PR2],
+        R[b + _C], abs(irs), 1.0 if irs > 0.0 else 0.0,
+    )  # fmt: skip
+
+
 @njit(cache=True, error_model="numpy", fastmath=_FM)
 def _pair_sums(kernel, R, buf, m, i, pc):
     """Sums over all m neighbours buf[:m] of particle i (the gather form, used in 2D):
@@ -204,18 +216,8 @@ def _pair_sums(kernel, R, buf, m, i, pc):
     eta2, dd, ghc, gx, gy, gz, two_mu, ah) of _constants. kernel: a literal (see _pair)."""
     literally(kernel)
     invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah = pc
-    bi = _NR * i
-    xi = R[bi]
-    yi = R[bi + 1]
-    zi = R[bi + 2]
-    vxi = R[bi + 3]
-    vyi = R[bi + 4]
-    vzi = R[bi + 5]
-    rhoi = R[bi + _RHO]
-    pri = R[bi + _PR2]
-    ci = R[bi + _C]
-    iri = abs(R[bi + _IRS])
-    ddi = dd if R[bi + _IRS] > 0.0 else 0.0  # density diffusion, fluid-fluid pairs only
+    xi, yi, zi, vxi, vyi, vzi, rhoi, pri, ci, iri, fluid_i = _own(R, i)
+    ddi = dd * fluid_i  # density diffusion, fluid-fluid pairs only
     tmu = two_mu * iri
     ax = 0.0
     ay = 0.0
@@ -258,18 +260,7 @@ def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     cap = uint64(G.shape[1])
     for k in range(0, m, 4):
         _gather4(R, buf, uint64(k), G, cap)
-    bi = _NR * i
-    xi = R[bi]
-    yi = R[bi + 1]
-    zi = R[bi + 2]
-    vxi = R[bi + 3]
-    vyi = R[bi + 4]
-    vzi = R[bi + 5]
-    rhoi = R[bi + _RHO]
-    pri = R[bi + _PR2]
-    ci = R[bi + _C]
-    iri = abs(R[bi + _IRS])
-    fluid_i = 1.0 if R[bi + _IRS] > 0.0 else 0.0
+    xi, yi, zi, vxi, vyi, vzi, rhoi, pri, ci, iri, fluid_i = _own(R, i)
     ddi = dd * fluid_i  # density diffusion, fluid-fluid pairs only
     ddj = dd * iri * fluid_i  # j side: dd m_i / rho_i, over m_i
     tmu = two_mu * iri
@@ -300,9 +291,15 @@ def _pair_terms(kernel, R, buf, m, i, pc, G, T):
 
 
 @njit(cache=True, error_model="numpy")
-def _scatter(A, buf, m, T, w):
-    """A[buf[k], f] += w[f] T[f, k] for the m pairs: the j-side terms of _pair_terms, with
-    w = (-m_i, -m_i, -m_i, m_i, m_i / 2); 4 pairs at a time (simd.make_scatter_add4)."""
+def _scatter(A, buf, m, T, mi, w):
+    """A[buf[k], f] += w[f] T[f, k] for the m pairs: the j-side terms of _pair_terms of a
+    particle of mass mi, with w = (-mi, -mi, -mi, mi, mi / 2) (written into the scratch
+    array w); 4 pairs at a time (simd.make_scatter_add4)."""
+    w[0] = -mi
+    w[1] = -mi
+    w[2] = -mi
+    w[3] = mi
+    w[4] = 0.5 * mi
     m4 = m & ~uint64(3)
     cap = uint64(T.shape[1])
     for k in range(0, m4, 4):
@@ -352,6 +349,19 @@ def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
     return X, Y, Z, FL, R, A
 
 
+@njit(cache=True, inline="always")
+def _cell_of(xi, yi, zi, origin, inv, counts, dim):
+    """Cell coordinates (position - origin) / cell side and the clamped cell indices of the
+    point (xi, yi, zi); the z index is 0 in 2D."""
+    fx = (xi - origin[0]) * inv
+    fy = (yi - origin[1]) * inv
+    fz = (zi - origin[2]) * inv
+    cx = min(max(int(fx), 0), counts[0] - 1)
+    cy = min(max(int(fy), 0), counts[1] - 1)
+    cz = min(max(int(fz), 0), counts[2] - 1) if dim == 3 else 0
+    return fx, fy, fz, cx, cy, cz
+
+
 @njit(cache=True)
 def _gap(d, c, f, cell, eps):
     """Distance (m) along one axis from a particle at cell coordinate f (position over cell
@@ -364,16 +374,16 @@ def _gap(d, c, f, cell, eps):
 
 
 @njit(cache=True)
-def _constants(dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0):
-    """Loop constants: 1/cell, support^2, eta^2 = 0.01 h^2, 1/h, dd = 2 delta h C,
-    rho0/C^2, gravity (z = 0 in 2D), 2 mu, alpha h, and the margin for the rounding of
-    the cell assignment."""
-    return (
-        1.0 / cell, support * support, 0.01 * h * h, 1.0 / h,
-        2.0 * delta * h * c0 if delta > 0.0 else 0.0, rho0 / (c0 * c0),
-        gvec[0], gvec[1], gvec[2] if dim == 3 else 0.0,
-        2.0 * mu if mu > 0.0 else 0.0, alpha * h if alpha > 0.0 else 0.0, 1e-7 * cell,
+def _constants(dim, cell, h, support, wfac, mu, alpha, delta, gvec, rho0, c0):
+    """Loop constants: 1/cell, support^2, the margin for the rounding of the cell
+    assignment, and the pair constants pc = (1/h, wfac, eta^2 = 0.01 h^2, dd = 2 delta h C,
+    rho0/C^2, gravity x, y, z (z = 0 in 2D), 2 mu, alpha h)."""
+    pc = (
+        1.0 / h, wfac, 0.01 * h * h, 2.0 * delta * h * c0 if delta > 0.0 else 0.0,
+        rho0 / (c0 * c0), gvec[0], gvec[1], gvec[2] if dim == 3 else 0.0,
+        2.0 * mu if mu > 0.0 else 0.0, alpha * h if alpha > 0.0 else 0.0,
     )  # fmt: skip
+    return 1.0 / cell, support * support, 1e-7 * cell, pc
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -384,13 +394,9 @@ def _rates_pairs(
     """compute_rates in the symmetric form: each pair once, tiles in colours (3D)."""
     dim = xs.shape[1]
     X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
-    inv, s2, eta2, invh, dd, ghc, gx, gy, gz, two_mu, ah, eps = _constants(
-        dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0
-    )
-    pc = (invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah)
+    inv, s2, eps, pc = _constants(dim, cell, h, support, wfac, mu, alpha, delta, gvec, rho0, c0)
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
-    ox, oy, oz = origin[0], origin[1], origin[2]
     # tiles of `reach` cell layers: outer axis z (3D) or y (2D), 2 colours; inner axis y
     # (3D only), 3 colours
     if dim == 3:
@@ -424,7 +430,7 @@ def _rates_pairs(
             buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
             G = np.empty((_NR, cap))
             T = np.empty((_NA, cap))
-            w = np.empty(_NA)  # the j-side weights of _scatter
+            w = np.empty(_NA)  # scratch for the j-side weights of _scatter
             row_lo = np.empty(n_rows, dtype=np.uint64)
             row_hi = np.empty(n_rows, dtype=np.uint64)
             for zr in range(za, zb):
@@ -434,14 +440,7 @@ def _rates_pairs(
                         xi = X[i]
                         yi = Y[i]
                         zi = Z[i]
-                        fx = (xi - ox) * inv
-                        fy = (yi - oy) * inv
-                        fz = (zi - oz) * inv
-                        cx = min(max(int(fx), 0), nx - 1)
-                        cy = min(max(int(fy), 0), ny - 1)
-                        cz = 0
-                        if dim == 3:
-                            cz = min(max(int(fz), 0), nzc - 1)
+                        fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
                         x0 = max(cx - reach, 0)
                         x1 = min(cx + reach, nx - 1)
                         # the half-shell rows: their ranges first, then the scan
@@ -494,13 +493,8 @@ def _rates_pairs(
                         A[i, 2] += az
                         A[i, 3] += dr
                         A[i, 4] += 0.5 * den
-                        w[0] = -ms[i]
-                        w[1] = -ms[i]
-                        w[2] = -ms[i]
-                        w[3] = ms[i]
-                        w[4] = 0.5 * ms[i]
-                        _scatter(A, buf, m, T, w)
-    _finish(A, FL, active, gx, gy, gz, acc, drho, de)
+                        _scatter(A, buf, m, T, ms[i], w)
+    _finish(A, FL, active, pc[5], pc[6], pc[7], acc, drho, de)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -513,13 +507,9 @@ def _rates_gather(
     n = xs.shape[0]
     dim = xs.shape[1]
     X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
-    inv, s2, eta2, invh, dd, ghc, gx, gy, gz, two_mu, ah, eps = _constants(
-        dim, cell, h, support, mu, alpha, delta, gvec, rho0, c0
-    )
-    pc = (invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah)
+    inv, s2, eps, pc = _constants(dim, cell, h, support, wfac, mu, alpha, delta, gvec, rho0, c0)
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
-    ox, oy, oz = origin[0], origin[1], origin[2]
     for c in prange(_NCHUNK):
         buf = np.empty(n + 8, dtype=np.uint64)  # neighbour indices of one particle
         for i in range((n * c) // _NCHUNK, (n * (c + 1)) // _NCHUNK):
@@ -528,14 +518,7 @@ def _rates_gather(
             xi = X[i]
             yi = Y[i]
             zi = Z[i]
-            fx = (xi - ox) * inv
-            fy = (yi - oy) * inv
-            fz = (zi - oz) * inv
-            cx = min(max(int(fx), 0), nx - 1)
-            cy = min(max(int(fy), 0), ny - 1)
-            cz = 0
-            if dim == 3:
-                cz = min(max(int(fz), 0), nzc - 1)
+            fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
             x0 = max(cx - reach, 0)
             x1 = min(cx + reach, nx - 1)
             wall_i = not FL[i]
@@ -567,7 +550,7 @@ def _rates_gather(
             A[i, 2] = az
             A[i, 3] = dr
             A[i, 4] = 0.5 * den
-    _finish(A, FL, active, gx, gy, gz, acc, drho, de)
+    _finish(A, FL, active, pc[5], pc[6], pc[7], acc, drho, de)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
