@@ -8,6 +8,9 @@ Sources:
 
 * :func:`box_mesh` / :func:`plate_mesh`: DOLFINx ``create_rectangle`` / ``create_box``, every
   side tagged (``xmin`` = 1, ``xmax`` = 2, ``ymin`` = 3, ``ymax`` = 4, ``zmin`` = 5, ``zmax`` = 6).
+* :func:`column_mesh`: the paper's vertical columns (square, diamond, hollow cylinder) as
+  hexahedra from node/cell arrays (``dolfinx.mesh.create_mesh``), tagged ``bottom`` = 1,
+  ``top`` = 2, ``outer`` = 3, ``inner`` = 4 (:data:`COLUMN_TAGS`).
 * :func:`read_mesh`: ``.msh`` (Gmsh, through ``dolfinx.io.gmsh``; physical groups become tags and
   their names), ``.xdmf`` (``dolfinx.io.XDMFFile``: a mesh and a facet meshtags grid, in the
   same file or in ``facet_path``), anything else meshio reads (read on rank 0; the first integer
@@ -433,3 +436,210 @@ def read_mesh(
     if suffix == ".xdmf":
         return _read_xdmf(path, comm, mesh_name, tags_name, facet_path)
     return _read_meshio(path, comm)
+
+
+# --------------------------------------------------------------------------- columns
+
+COLUMN_SECTIONS = ("square", "diamond", "hollow-cylinder")
+#: facet tag values of :func:`column_mesh` ("inner" only on the hollow cylinder)
+COLUMN_TAGS = {"bottom": 1, "top": 2, "outer": 3, "inner": 4}
+
+
+def _column_positive(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise MeshError(f"{name} = {value!r} is not a number; allowed range (0, inf) m") from None
+    if not (np.isfinite(v) and v > 0.0):
+        raise MeshError(f"{name} = {value!r} is outside the allowed range (0, inf) m")
+    return v
+
+
+def _column_count(length: float, element_size: float) -> int:
+    """max(1, floor(length / element_size + 1/2)): the rule of coupling.shapes.layer_count."""
+    return max(1, int(np.floor(length / element_size + 0.5)))
+
+
+def _column_arrays(section, center, size, inner_diameter, height, element_size, n_around, z0):
+    """Nodes (n, 3) and hexahedra (c, 8) in DOLFINx's tensor-product vertex order."""
+    nz = _column_count(height, element_size)
+    z = np.linspace(z0, z0 + height, nz + 1)
+    if section == "hollow-cylinder":
+        n = n_around
+        t = 2.0 * np.pi * np.arange(n) / n
+        ring = []
+        for r in (0.5 * inner_diameter, 0.5 * size):  # node (j, r): index 2 j + r
+            ring.append(np.stack([center[0] + r * np.cos(t), center[1] + r * np.sin(t)], axis=1))
+        layer = np.stack(ring, axis=1).reshape(-1, 2)
+        npl = 2 * n
+        j = np.arange(n)
+        # X0 radial (inner -> outer), X1 around (counter-clockwise), X2 up: det J > 0
+        base = np.stack([2 * j, 2 * j + 1, 2 * ((j + 1) % n), 2 * ((j + 1) % n) + 1], axis=1)
+    else:
+        m = _column_count(size, element_size)
+        u = np.linspace(-0.5 * size, 0.5 * size, m + 1)
+        lu, lv = np.meshgrid(u, u, indexing="xy")  # node (i, j): index j (m + 1) + i
+        lu, lv = lu.ravel(), lv.ravel()
+        if section == "diamond":
+            a = 0.25 * np.pi
+            co, si = float(np.cos(a)), float(np.sin(a))
+        else:
+            co, si = 1.0, 0.0
+        layer = np.stack([center[0] + lu * co - lv * si, center[1] + lu * si + lv * co], axis=1)
+        npl = (m + 1) ** 2
+        i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="xy")
+        c0 = (j * (m + 1) + i).ravel()
+        base = np.stack([c0, c0 + 1, c0 + m + 1, c0 + m + 2], axis=1)
+    x = np.empty(((nz + 1) * npl, 3))
+    x[:, :2] = np.tile(layer, (nz + 1, 1))
+    x[:, 2] = np.repeat(z, npl)
+    k = np.arange(nz)[:, None, None] * npl
+    cells = np.concatenate([base[None] + k, base[None] + k + npl], axis=2).reshape(-1, 8)
+    return x, cells.astype(np.int64)
+
+
+def column_mesh(
+    section: str,
+    *,
+    center: Sequence[float] = (0.0, 0.0),
+    size: float = 0.12,
+    inner_diameter: float = 0.06,
+    height: float,
+    element_size: float,
+    n_around: int = 12,
+    z0: float = 0.0,
+    comm=MPI.COMM_WORLD,
+) -> TaggedMesh:
+    """A vertical column of hexahedra (z up) with the cross-sections of Lee & Hong (2019).
+
+    Sections:
+
+    * ``"square"``: side ``size`` centred on ``center``, faces normal to x and y, an
+      ``n x n`` grid per layer with ``n = max(1, floor(size / element_size + 1/2))`` (0.12 m at
+      0.04 m: 3 x 3).
+    * ``"diamond"``: the square rotated 45 degrees about z: vertices on +-x and +-y, one
+      pointing in -x (toward the incoming flow), the diagonal ``size sqrt(2)`` along x.
+    * ``"hollow-cylinder"``: ``n_around`` elements around (the paper: 12), one through the
+      wall. The nodes lie on the outer circle (diameter ``size``) and the inner one
+      (``inner_diameter``) at angles ``2 pi j / n_around`` (a vertex on +x); the faces between
+      them are flat, so the section is the annulus between two inscribed regular polygons, of
+      area ``n/2 sin(2 pi/n) (R^2 - r^2)``: at n = 12 that is ``3 (R^2 - r^2)``, 4.5 % less
+      than the circular annulus ``pi (R^2 - r^2)`` (0.0081 vs 0.008482 m^2 for 0.12 / 0.06 m),
+      and the outer perimeter is ``24 R sin(pi/12)``, 1.1 % less than ``pi D``.
+
+    Layers: ``nz = max(1, floor(height / element_size + 1/2))`` of ``height / nz`` (the
+    paper's 0.4 m cylinder at 0.03 m: 13 layers of 0.0308 m, 12 x 13 = 156 elements; the
+    0.12 x 0.12 x 0.75 m dam-break column at 0.04 m: 19 layers, 171 elements).
+
+    Facet tags (:data:`COLUMN_TAGS`): ``bottom`` = 1 (z = z0), ``top`` = 2 (z = z0 + height),
+    ``outer`` = 3 (the side faces the water touches; the outer polygonal surface of the
+    cylinder), ``inner`` = 4 (the cylinder's inner surface; absent for square and diamond).
+    The outer nodes are those of ``coupling.shapes.column_surface`` with the same arguments.
+
+    The mesh is built from rank 0's node and cell arrays by ``dolfinx.mesh.create_mesh``, which
+    distributes it over ``comm``; input node indices are the generator's, so
+    ``ElasticSolid`` numbers the surface nodes the same on any number of ranks.
+
+    Args:
+        section: "square", "diamond" or "hollow-cylinder".
+        center: (2,) axis position (x, y), m.
+        size: side (square, diamond) or outer diameter (cylinder), m (> 0).
+        inner_diameter: cylinder inner diameter, m, in (0, size).
+        height: m (> 0). element_size: target element size, m (> 0).
+        n_around: elements around the cylinder (>= 3).
+        z0: bottom, m.
+        comm: MPI communicator.
+
+    Returns:
+        TaggedMesh (source "column-<section>") with names bottom, top, outer (and inner).
+
+    Raises:
+        MeshError: unknown section, non-positive size/height/element_size, inner_diameter
+            outside (0, size), n_around < 3, bad center or z0.
+    """
+    if section not in COLUMN_SECTIONS:
+        raise MeshError(
+            f"section = {section!r} is not one of {', '.join(map(repr, COLUMN_SECTIONS))}"
+        )
+    size = _column_positive("size", size)
+    height = _column_positive("height", height)
+    element_size = _column_positive("element_size", element_size)
+    try:
+        c = np.asarray(center, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        c = np.full(1, np.nan)
+    if c.shape != (2,) or not np.all(np.isfinite(c)):
+        raise MeshError(f"center = {center!r} must be a finite (x, y) pair, m")
+    try:
+        z0 = float(z0)
+    except (TypeError, ValueError):
+        z0 = float("nan")
+    if not np.isfinite(z0):
+        raise MeshError("z0 must be a finite number, m")
+    if section == "hollow-cylinder":
+        inner_diameter = _column_positive("inner_diameter", inner_diameter)
+        if inner_diameter >= size:
+            raise MeshError(
+                f"inner_diameter = {inner_diameter!r} must be smaller than the outer diameter "
+                f"size = {size!r}; allowed range (0, {size!r}) m"
+            )
+        if isinstance(n_around, bool) or not isinstance(n_around, int | np.integer):
+            raise MeshError(f"n_around = {n_around!r} must be an integer >= 3")
+        if n_around < 3:
+            raise MeshError(f"n_around = {n_around!r} must be an integer >= 3")
+        n_around = int(n_around)
+    import basix.ufl
+
+    if comm.rank == 0:
+        x, cells = _column_arrays(
+            section, c, size, inner_diameter, height, element_size, n_around, z0
+        )
+    else:
+        x, cells = np.zeros((0, 3)), np.zeros((0, 8), dtype=np.int64)
+    element = basix.ufl.element("Lagrange", "hexahedron", 1, shape=(3,))
+    msh = dmesh.create_mesh(comm, cells, element, x)
+    check_cell_type(msh, f"column-{section}")
+    fdim = 2
+    msh.topology.create_connectivity(fdim, 3)
+    tol = 1e-9 * max(size, height)
+    z1 = z0 + height
+    if section == "hollow-cylinder":
+        ro, ri = 0.5 * size, 0.5 * inner_diameter
+
+        def radius(p):
+            return np.hypot(p[0] - c[0], p[1] - c[1])
+
+        markers = [
+            (COLUMN_TAGS["bottom"], lambda p: np.abs(p[2] - z0) < tol),
+            (COLUMN_TAGS["top"], lambda p: np.abs(p[2] - z1) < tol),
+            (COLUMN_TAGS["outer"], lambda p: np.abs(radius(p) - ro) < tol),
+            (COLUMN_TAGS["inner"], lambda p: np.abs(radius(p) - ri) < tol),
+        ]
+    else:
+        a = 0.25 * np.pi if section == "diamond" else 0.0
+        co, si = float(np.cos(a)), float(np.sin(a))
+
+        def on_side(p):
+            du, dv = p[0] - c[0], p[1] - c[1]
+            lu, lv = du * co + dv * si, -du * si + dv * co  # back to the square's axes
+            return np.maximum(np.abs(lu), np.abs(lv)) > 0.5 * size - tol
+
+        markers = [
+            (COLUMN_TAGS["bottom"], lambda p: np.abs(p[2] - z0) < tol),
+            (COLUMN_TAGS["top"], lambda p: np.abs(p[2] - z1) < tol),
+            (COLUMN_TAGS["outer"], on_side),
+        ]
+    facets, values = [], []
+    taken = np.zeros(0, dtype=np.int32)
+    for value, marker in markers:  # bottom and top first: they win on a one-element section
+        f = np.setdiff1d(dmesh.locate_entities_boundary(msh, fdim, marker), taken)
+        taken = np.union1d(taken, f)
+        facets.append(f)
+        values.append(np.full(f.size, value, dtype=np.int32))
+    facets = np.concatenate(facets).astype(np.int32)
+    values = np.concatenate(values)
+    order = np.argsort(facets)
+    tags = dmesh.meshtags(msh, fdim, facets[order], values[order])
+    tags.name = "facet_tags"
+    names = {k: v for k, v in COLUMN_TAGS.items() if k != "inner" or section == "hollow-cylinder"}
+    return TaggedMesh(msh, tags, names, source=f"column-{section}")
