@@ -355,8 +355,10 @@ def test_convex_corner_rounded_2d():
     p = sq[2] + d * np.array([1.0, 1.0]) / math.sqrt(2.0)
     res = c.compute(p[None], 0.4, sq)
     assert res.n_contacts == 1 and res.kind[0] == ck.KIND_EDGE_FRONT
-    k = res.stiffness[0]
-    np.testing.assert_allclose(res.force[0], (THICK - d) * k * np.array([1, 1]) / math.sqrt(2))
+    k = 0.5 * 0.1 * (0.4 * 1.0 / (0.4 + 1.0)) / DT**2  # eq 33 by hand: m1 = 0.4, m2 = 1
+    np.testing.assert_allclose(
+        res.force[0], (THICK - d) * k * np.array([1, 1]) / math.sqrt(2), rtol=1e-12
+    )
     # inside the box near a face: pushed out through the nearest face
     res = c.compute(np.array([[0.05, 0.097]]), 0.4, sq)
     assert res.n_contacts == 1 and res.kind[0] == ck.KIND_FACE
@@ -441,10 +443,42 @@ def test_action_equals_reaction(dim):
     scale = np.abs(res.force).sum()
     assert np.all(np.abs(fp + fn) <= 1e-12 * scale)
     np.testing.assert_allclose(res.total_force, fn)
-    # forces point out of the solid along the contact normal with magnitude -l k
-    np.testing.assert_allclose(res.force, (-res.penetration * res.stiffness)[:, None] * res.normal)
     assert np.all(res.penetration < 0) and np.all(res.penetration > -2 * THICK)
     assert np.all(np.isin(res.kind, [ck.KIND_FACE, ck.KIND_EDGE_FRONT, ck.KIND_EDGE_BEHIND]))
+    # each force against one built by hand: k from eq 33 with the particle's and the segment's
+    # masses, the gap from a brute-force closest point (nested sampling, independent of the
+    # contact code), f = (thickness - gap) k along (particle - closest point)
+    front = np.flatnonzero(res.kind == ck.KIND_FACE)[:25]
+    assert front.size == 25
+    for c_i in front:
+        i, sgm = int(res.particle_index[c_i]), int(res.segment[c_i])
+        m2 = float(topo.segment_mass[sgm])
+        k = 0.5 * 0.1 * m1[i] * m2 / (m1[i] + m2) / DT**2
+        p = xp[i]
+        if dim == 2:
+            # the nearest segment of the whole polyline, found by brute force
+            best = min(
+                (brute_line(p, xn[a], xn[b])[0], j, brute_line(p, xn[a], xn[b])[1])
+                for j, (a, b) in enumerate(topo.segments)
+            )
+            dist, j, t = best
+            assert j == sgm or abs(dist - abs(res.penetration[c_i] + THICK)) < 1e-9
+            a, b = xn[topo.segments[j]]
+            foot = 0.5 * (1 - t) * a + 0.5 * (1 + t) * b
+        else:
+            dist, xi, eta = brute_quad(p, xn[topo.segments[sgm]])
+            foot = bilinear(xn[topo.segments[sgm]], np.array(xi), np.array(eta))
+        side = np.sign(p[-1] - foot[-1])  # a heightfield wetted from above
+        gap = side * dist
+        # brute force resolves the gap to ~1e-9 m (2D) / ~1e-8 m (3D) of a 1e-2 m thickness
+        tol = 1e-9 if dim == 2 else 2e-7
+        np.testing.assert_allclose(
+            np.linalg.norm(res.force[c_i]), k * (THICK - gap), rtol=0, atol=tol * k
+        )
+        if dist > 1e-4:  # direction: along the segment normal through the closest point
+            u = side * (p - foot) / dist
+            np.testing.assert_allclose(res.force[c_i] / np.linalg.norm(res.force[c_i]), u,
+                                       atol=1e-4)  # fmt: skip
 
 
 @pytest.mark.parametrize("dim", [2, 3])

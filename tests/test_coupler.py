@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from coupling.contact import ContactSettings, PenaltyContact
+from coupling.contact import ContactSettings
 from coupling.coupler import CouplerSettings, run_staggered
 from coupling.protocols import SolidSolver, SurfaceTopology
 from coupling.rigid import RigidFixed, RigidPrescribed, line_surface, rectangle_patch
@@ -167,14 +167,25 @@ def test_forces_passed_through(dim):
     dt = 0.9e-3
     assert info["dt_c_s"] == pytest.approx(dt)  # eq 33: the first coupled step's dt
     assert info["steps"] == 5 and info["solid_steps"] == 5
-    ref = PenaltyContact(solid.topo, ContactSettings(thickness=TH, dt_c=dt, slsfac=0.1))
+    # the expected forces built by hand (no PenaltyContact): the surface is the plane y = 0
+    # (z = 0 in 3D) with outward normal +e_up; a particle at height z < TH has penetration
+    # l = z - TH and gets f = -l k e_up with k from eq 33, k = 0.5 SLSFAC m1 m2 / (m1 + m2) /
+    # dt_c^2 (m1 = 0.4 kg, m2 = 0.5 kg, dt_c the first step); the reaction -f goes to the
+    # nodes by the linear (2D) or bilinear (3D) hat functions of the 0.25 m node grid.
+    k_hand = 0.5 * 0.1 * (0.4 * 0.5 / 0.9) / dt**2
+    hat = np.prod(
+        np.clip(1.0 - np.abs(solid.x[None, :, :-1] - x0[:, None, :-1]) / 0.25, 0, 1), axis=2
+    )  # fmt: skip  (particle, node) shape-function values at the feet
     for k in range(info["steps"]):
         pid, f_fluid = fluid.forces[k]
-        xk = x0[pid].copy()
-        xk[:, -1] -= 0.3 * TH * k
-        expect = ref.compute(xk, 0.4, solid.x)
-        assert np.allclose(f_fluid, expect.particle_forces, rtol=1e-12, atol=0)
-        assert np.allclose(solid.applied[k], expect.node_forces, rtol=1e-12, atol=0)
+        z = x0[pid, -1] - 0.3 * TH * k
+        pen = np.where((z < TH) & (z > -TH), z - TH, 0.0)
+        expect = np.zeros((pid.size, dim))
+        expect[:, -1] = -pen * k_hand
+        np.testing.assert_allclose(f_fluid, expect, rtol=1e-12, atol=1e-12 * k_hand * TH)
+        node_expect = -(hat[pid].T @ expect)
+        np.testing.assert_allclose(solid.applied[k], node_expect, rtol=1e-12,
+                                   atol=1e-12 * k_hand * TH)  # fmt: skip
         # action = reaction; the probe reports the force of the fluid on the solid
         assert np.allclose(solid.applied[k].sum(0), -f_fluid.sum(0), atol=1e-9)
         assert np.allclose(probes[k + 1].contact_force, solid.applied[k].sum(0))

@@ -24,12 +24,37 @@ def p1(rho, e, params):
     return float(pressure(np.array([rho]), np.array([e]), params)[0])
 
 
-def gruneisen_compression(mu, e, p: EOSParams):
-    """Eq 14 written out by hand."""
-    big_e = p.rho0 * e
-    num = p.rho0 * p.sound_speed**2 * mu * (1 + (1 - p.gamma0 / 2) * mu - p.a / 2 * mu**2)
-    den = 1 - (p.s1 - 1) * mu - p.s2 * mu**2 / (mu + 1) - p.s3 * mu**3 / (mu + 1) ** 2
-    return num / den**2 + (p.gamma0 + p.a * mu) * big_e
+def hugoniot(eta, p: EOSParams):
+    """Shock state (rho, P, E_H) of compression eta = 1 - rho0/rho, from first principles.
+
+    The Rankine-Hugoniot jump conditions across a steady shock of speed U_s into water at
+    rest (rho0, P = 0, E = 0), particle speed u_p behind it:
+
+        mass      rho0 U_s = rho (U_s - u_p)      =>  u_p = eta U_s
+        momentum  P = rho0 U_s u_p
+        energy    E_H = rho0 (e_H - e0) = P eta / 2   (per unit reference volume)
+
+    with the shock fit U_s = C + S1 u_p + S2 u_p^2 / U_s + S3 u_p^3 / U_s^2 (LS-DYNA's), i.e.
+    U_s = C / (1 - S1 eta - S2 eta^2 - S3 eta^3). Eq 14 is the Mie-Gruneisen law referenced to
+    this Hugoniot, P = P_H + (gamma0 + a mu) (E - E_H), so on the Hugoniot (E = E_H) it must
+    give P_H whatever gamma0 and a are.
+    """
+    q = 1.0 - p.s1 * eta - p.s2 * eta**2 - p.s3 * eta**3
+    us = p.sound_speed / q
+    up = eta * us
+    rho = p.rho0 / (1.0 - eta)
+    ph = p.rho0 * us * up
+    return rho, ph, 0.5 * ph * eta
+
+
+def hugoniot_slopes(eta, p: EOSParams):
+    """dP_H/deta and dE_H/deta by hand from P_H = rho0 C^2 eta / q^2, E_H = P_H eta / 2."""
+    c2 = p.rho0 * p.sound_speed**2
+    q = 1.0 - p.s1 * eta - p.s2 * eta**2 - p.s3 * eta**3
+    dq = -(p.s1 + 2 * p.s2 * eta + 3 * p.s3 * eta**2)
+    dph = c2 * (q - 2 * eta * dq) / q**3
+    deh = c2 * (eta * q - eta**2 * dq) / q**3
+    return dph, deh
 
 
 def gruneisen_expansion(mu, e, p: EOSParams):
@@ -42,13 +67,60 @@ def test_defaults_are_table_1():
     assert (GRU.s1, GRU.s2, GRU.s3, GRU.gamma0, GRU.a) == (1.979, 0.0, 0.0, 0.11, 3.0)
 
 
+GRU_H = EOSParams(gamma0=0.0, a=0.0)  # eq 14 is then the Hugoniot itself for any E
+
+
+@pytest.mark.parametrize("params", [GRU, GRU_S, GRU_H])
+@pytest.mark.parametrize("eta", [1e-5, 1e-4, 1e-3, 0.01, 0.05, 0.1, 0.15])
+def test_gruneisen_compression_on_the_shock_hugoniot(params, eta):
+    """On the Hugoniot (E = E_H), eq 14 gives the jump-condition pressure rho0 U_s u_p.
+
+    The reference comes from the Rankine-Hugoniot conditions and the U_s-u_p fit alone (see
+    ``hugoniot``), not from eq 14. Tolerance 1e-10: rho/rho0 - 1 is formed in floating point
+    from rho = rho0 / (1 - eta), a relative error ~1e-16 / eta <= 1e-11 on mu.
+    """
+    rho, ph, eh = hugoniot(eta, params)
+    assert p1(rho, eh / params.rho0, params) == pytest.approx(ph, rel=1e-10)
+
+
 @pytest.mark.parametrize("params", [GRU, GRU_S])
-@pytest.mark.parametrize("mu", [1e-6, 1e-3, 0.01, 0.05, 0.1, 0.2])
-@pytest.mark.parametrize("e", [0.0, e0, 5 * e0])
-def test_gruneisen_compression_eq14(params, mu, e):
+@pytest.mark.parametrize("eta", [1e-3, 0.05, 0.15])
+@pytest.mark.parametrize("e", [0.0, e0, 5 * e0, -e0])
+def test_gruneisen_compression_off_hugoniot_mie_gruneisen(params, eta, e):
+    """Off the Hugoniot, P - P_H = Gamma rho (e - e_H) with Gamma rho = (gamma0 + a mu) rho0.
+
+    mu = eta / (1 - eta) by hand. Tolerance 1e-9 relative to P_H (rounding of mu, as above).
+    """
+    rho, ph, eh = hugoniot(eta, params)
+    mu = eta / (1.0 - eta)
+    expect = ph + (params.gamma0 + params.a * mu) * (params.rho0 * e - eh)
+    assert p1(rho, e, params) == pytest.approx(expect, rel=1e-9, abs=1e-9 * ph)
+
+
+@pytest.mark.parametrize("params", [GRU, GRU_S])
+@pytest.mark.parametrize("mu", [1e-4, 3e-4, 1e-3])
+@pytest.mark.parametrize("e", [0.0, e0])
+def test_gruneisen_small_compression_series(params, mu, e):
+    """Taylor series of eq 14 about mu = 0, worked by hand:
+
+    N = rho0 C^2 (mu + (1 - gamma0/2) mu^2 - (a/2) mu^3), D = 1 - (S1 - 1) mu - S2 mu^2 + O(mu^3)
+    (the S2 term is S2 mu^2 / (1 + mu), the S3 term O(mu^3)), so
+    1 / D^2 = 1 + 2 (S1 - 1) mu + O(mu^2) and
+
+        P = gamma0 E + (rho0 C^2 + a E) mu + rho0 C^2 (1 - gamma0/2 + 2 (S1 - 1)) mu^2 + O(mu^3).
+
+    The linear part is the acoustic limit P ~ rho0 C^2 mu. The mu^2 coefficient is checked to
+    a relative 3 mu: the next coefficient over this one is
+    (3 (S1-1)^2 + 2 (S1-1)(1-gamma0/2) - a/2 + 2 S2) / (1 - gamma0/2 + 2 (S1-1)) ~ 1.3 for
+    these parameters.
+    """
     rho = RHO0 * (1 + mu)
-    mu = rho / RHO0 - 1.0  # the mu the EOS sees (rounding of rho)
-    assert p1(rho, e, params) == pytest.approx(gruneisen_compression(mu, e, params), rel=1e-12)
+    mu = rho / RHO0 - 1.0
+    big_e = RHO0 * e
+    lin = params.gamma0 * big_e + (RHO0 * C**2 + params.a * big_e) * mu
+    quad = RHO0 * C**2 * (1 - params.gamma0 / 2 + 2 * (params.s1 - 1))
+    got = (p1(rho, e, params) - lin) / mu**2
+    assert got == pytest.approx(quad, rel=3 * mu)
 
 
 @pytest.mark.parametrize("params", [GRU, GRU_S])
@@ -125,14 +197,41 @@ def test_invert_hydrostatic_column_starts_expanded_at_the_surface():
     assert mu == pytest.approx(-GRU.gamma0 * E0 / (RHO0 * C**2 + GRU.a * E0), rel=1e-9)
 
 
+def analytic_sound_speed_sq(rho, e, p: EOSParams) -> float:
+    """dP/drho at fixed e, differentiated by hand (no finite difference).
+
+    Gruneisen, compression: P = P_H(eta) + (gamma0 + a mu)(rho0 e - E_H(eta)) (see
+    ``hugoniot``), with d eta / d rho = rho0 / rho^2 and d mu / d rho = 1 / rho0:
+    dP/drho = (P_H' - (gamma0 + a mu) E_H') rho0 / rho^2 + a (rho0 e - E_H) / rho0.
+    Gruneisen, expansion (eq 15, linear in mu): C^2 + a e. Tait: C^2 (rho/rho0)^(gamma - 1).
+    Linear: C^2.
+    """
+    if p.name == "linear":
+        return p.sound_speed**2
+    if p.name == "tait":
+        return p.sound_speed**2 * (rho / p.rho0) ** (p.tait_gamma - 1)
+    if rho <= p.rho0:
+        return p.sound_speed**2 + p.a * e
+    eta = 1.0 - p.rho0 / rho
+    mu = rho / p.rho0 - 1.0
+    _, _, eh = hugoniot(eta, p)
+    dph, deh = hugoniot_slopes(eta, p)
+    gam = p.gamma0 + p.a * mu
+    return (dph - gam * deh) * p.rho0 / rho**2 + p.a * (p.rho0 * e - eh) / p.rho0
+
+
 @pytest.mark.parametrize("params", [GRU, GRU_S, TAIT, LINEAR])
 @pytest.mark.parametrize("rho", [950.0, 999.0, 1000.5, 1020.0, 1150.0])
 @pytest.mark.parametrize("e", [0.0, e0])
 def test_sound_speed_is_sqrt_dp_drho(params, rho, e):
-    d = 1e-4
-    dpdr = (p1(rho + d, e, params) - p1(rho - d, e, params)) / (2 * d)
+    """c = sqrt(dP/drho) against the analytic derivative.
+
+    Tolerance 1e-7: the EOS differentiates by a central difference of +-1e-6 rho0, whose
+    truncation error is ~(1e-6)^2 relative and whose rounding error eps P / (d dP/drho) is
+    below 1e-10 at these densities.
+    """
     c = float(sound_speed(np.array([rho]), np.array([e]), params)[0])
-    assert c == pytest.approx(math.sqrt(dpdr), rel=1e-6)
+    assert c == pytest.approx(math.sqrt(analytic_sound_speed_sq(rho, e, params)), rel=1e-7)
 
 
 def test_sound_speed_floor_in_strong_expansion():

@@ -61,19 +61,56 @@ def test_normalisation_trapezoid_fine_grid(kernel, dim):
     assert np.trapezoid(integrand, r) == pytest.approx(1.0, abs=1e-6)
 
 
+def fourier_transform(kernel: str, dim: int, h: float, ks: np.ndarray) -> np.ndarray:
+    """W^(k) = int W(r) exp(-i k.x) d^dim x for wave numbers ks (1/m), by radial quadrature.
+
+    2D: int W(r) J0(k r) 2 pi r dr, with J0(x) = (1/pi) int_0^pi cos(x sin t) dt by the
+    midpoint rule (exponentially accurate for this periodic integrand while 256 > x / 2).
+    3D: int W(r) sin(k r)/(k r) 4 pi r^2 dr. Gauss-Legendre, 120 nodes per polynomial piece.
+    """
+    nodes, weights = np.polynomial.legendre.leggauss(120)
+    br = BREAKS[kernel]
+    pieces = list(zip(br[:-1], br[1:], strict=False))
+    r = np.concatenate([h * (0.5 * (b - a) * nodes + 0.5 * (a + b)) for a, b in pieces])
+    wq = np.concatenate([0.5 * h * (b - a) * weights for a, b in pieces])
+    wr = w(r, h, kernel, dim) * wq
+    kr = np.multiply.outer(ks, r)
+    if dim == 2:
+        t = (np.arange(256) + 0.5) * math.pi / 256
+        j0 = np.cos(kr[..., None] * np.sin(t)).mean(axis=-1)
+        return (j0 * 2.0 * math.pi * r * wr).sum(axis=-1)
+    return (np.sinc(kr / math.pi) * 4.0 * math.pi * r**2 * wr).sum(axis=-1)
+
+
 @pytest.mark.parametrize(("kernel", "dim"), CASES)
-def test_lattice_sum_close_to_one(kernel, dim):
-    # sum_j W_ij dp^dim over a regular lattice at h = 1.3 dp: within a few per cent of 1
+def test_lattice_sum_against_poisson_summation(kernel, dim):
+    """sum_j W(x_j - x0) dp^dim over a regular lattice at h = 1.3 dp.
+
+    By the Poisson summation formula the lattice sum is sum_G W^(G) cos(G.x0) over the
+    reciprocal lattice G = (2 pi / dp) n, n in Z^dim; the G = 0 term is the normalisation
+    (1), so the sum's departure from 1 is predicted by the kernel's Fourier transform at
+    G != 0 (computed here independently of the lattice, see ``fourier_transform``). We keep
+    |n_i| <= 4 (2D) or 3 (3D); going one shell further moves the prediction by < 6e-5 for
+    every kernel, so the sum must match the prediction within 2e-4. A normalisation constant
+    off by 1 % moves the sum by 1e-2: 50 times this tolerance.
+    """
     dp = 0.01
     h = 1.3 * dp
     n = int(math.ceil(SUPPORT[kernel_id(kernel)] * 1.3)) + 1
     g = np.arange(-n, n + 1) * dp
     pts = np.array(list(itertools.product(g, repeat=dim)))
-    offset = np.full(dim, 0.0)
-    for off in (offset, np.full(dim, 0.3 * dp)):  # a lattice point and an off-lattice point
+    nmax = 4 if dim == 2 else 3
+    nvec = np.array([v for v in itertools.product(range(-nmax, nmax + 1), repeat=dim) if any(v)])
+    big_g = 2.0 * math.pi / dp * nvec
+    norms, inv = np.unique(np.round(np.linalg.norm(big_g, axis=1), 6), return_inverse=True)
+    w_hat = fourier_transform(kernel, dim, h, norms)[inv]
+    for off in (np.zeros(dim), np.full(dim, 0.3 * dp)):  # a lattice point and an off-lattice one
         r = np.linalg.norm(pts - off, axis=1)
         total = float(np.sum(w(r, h, kernel, dim)) * dp**dim)
-        assert total == pytest.approx(1.0, abs=0.03), (kernel, dim, off, total)
+        predicted = 1.0 + float(np.sum(w_hat * np.cos(big_g @ off)))
+        assert total == pytest.approx(predicted, abs=2e-4), (kernel, dim, off, total)
+        # and the bound the aliasing terms set on the error: |sum - 1| <= sum_G |W^(G)|
+        assert abs(total - 1.0) <= float(np.sum(np.abs(w_hat))) + 2e-4
 
 
 def test_documented_constants():

@@ -14,6 +14,7 @@ import meshio
 import numpy as np
 import pytest
 
+from fsi import output
 from fsi.output import (
     HistoryWriter,
     ParticleWriter,
@@ -344,16 +345,34 @@ def test_progress_interval_and_off():
     assert s2.getvalue() == ""
 
 
-def test_progress_keeps_printing_when_first_steps_are_fast():
-    import time
+class FakeClock:
+    """A ``time.monotonic`` stand-in: advances by ``tick`` s per read and when told; counts
+    its reads."""
 
+    def __init__(self, tick=1e-6):
+        self.now = 1000.0
+        self.tick = tick
+        self.reads = 0
+
+    def __call__(self):
+        self.reads += 1
+        self.now += self.tick
+        return self.now
+
+
+def test_progress_keeps_printing_when_first_steps_are_fast(monkeypatch):
+    """A few very fast steps must not make the clock-read period so long that the slow
+    steps after them are never reported (the period grows at most twofold per read)."""
+    clock = FakeClock()
+    monkeypatch.setattr(output.time, "monotonic", clock)
     s = io.StringIO()
     p = Progress(1.0, stream=s, interval_s=0.01)
-    for k in range(1, 21):  # a few very fast steps, then slow ones
+    for k in range(1, 21):  # very fast steps: no simulated wall time passes
         p.update(k * 1e-3, k)
-    for k in range(21, 101):
-        time.sleep(0.003)
+    for k in range(21, 101):  # then 3 ms of wall time per step
+        clock.now += 0.003
         p.update(k * 1e-3, k)
+    # 80 steps x 3 ms = 0.24 s at one line per 0.01 s: at least 3 lines however k adapted
     assert len(s.getvalue().splitlines()) >= 3
 
 
@@ -367,16 +386,23 @@ def test_progress_tqdm_bar():
     assert "100%" in s.getvalue()
 
 
-def test_progress_update_is_cheap():
-    import time
-
+def test_progress_update_reads_the_clock_rarely(monkeypatch):
+    """update() only stores its arguments on most calls: the clock is read on about one call
+    in k, k adapted to the step rate up to 1000 (what keeps it cheap; the time per call is
+    measured by benchmarks/bench_output.py, not here). With no wall time passing between
+    1 us of wall time per clock read (a very fast loop), k doubles per read up to 1000:
+    200,000 calls read the clock about 200 + 10 times."""
+    clock = FakeClock()
+    monkeypatch.setattr(output.time, "monotonic", clock)
     p = Progress(1e9, stream=io.StringIO(), interval_s=3600.0)
+    reads0 = clock.reads
     n = 200_000
-    t0 = time.perf_counter()
     for k in range(n):
         p.update(float(k), k)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 5e-6  # typically ~0.2 us
+    reads = clock.reads - reads0
+    assert p._every == Progress._MAX_EVERY
+    assert reads <= n / Progress._MAX_EVERY + 20  # the doubling phase: log2(1000) = 10 reads
+    assert reads >= n / Progress._MAX_EVERY
 
 
 # ------------------------------------------------------------------------------------------

@@ -2,8 +2,9 @@
 
 ``test_ranks_agree`` (marked mpi) runs the plate on COMM_WORLD and the same plate on
 COMM_SELF on each rank, and compares deflection histories, surface arrays, reactions and
-energies. ``test_two_ranks`` launches it under ``mpiexec -n 2`` so that the default pytest run
-covers the parallel path.
+energies; it skips itself on one rank, where the two communicators coincide.
+``test_two_ranks`` launches it under ``mpiexec -n 2`` so that the default pytest run covers
+the parallel path (and checks that both cases ran there, not skipped).
 """
 
 import os
@@ -71,7 +72,11 @@ def _run(comm, dim, steps, output=None):
 @pytest.mark.mpi
 @pytest.mark.parametrize("dim", [2, 3])
 def test_ranks_agree(dim, tmp_path):
+    """Runs only under ``mpiexec -n 2`` (``test_two_ranks`` launches it): with one rank,
+    COMM_WORLD and COMM_SELF are the same communicator and the comparison could not fail."""
     world = MPI.COMM_WORLD
+    if world.size < 2:
+        pytest.skip("compares COMM_WORLD with COMM_SELF: needs >= 2 ranks (see test_two_ranks)")
     out = tmp_path / "plate.xdmf"
     par = _run(world, dim, 800, output=out)
     ser = _run(MPI.COMM_SELF, dim, 800)
@@ -122,4 +127,5 @@ def test_two_ranks():
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
     print(r.stdout[-3000:])
     assert r.returncode == 0, r.stdout[-5000:] + r.stderr[-5000:]
-    assert "2 passed" in r.stdout
+    assert "2 passed" in r.stdout and "skipped" not in r.stdout
+    assert r.stdout.count("ranks=2 dim=") == 2  # rank 0 printed both comparisons
