@@ -1,10 +1,13 @@
-"""Command line: ``fsi run SCENE``, ``fsi show SCENE``, ``fsi list``, ``fsi sweep SCENE``."""
+"""Command line: ``fsi run SCENE``, ``fsi show SCENE``, ``fsi list``, ``fsi sweep SCENE``,
+``fsi advise DIR``.
+
+Exit codes: 0 done, 2 bad input (before any work, nothing written), 3 a guard stopped the run
+(``fsi run``), 130 a sweep interrupted (its finished runs kept).
+"""
 
 from __future__ import annotations
 
 import argparse
-import itertools
-import json
 import pathlib
 import sys
 
@@ -95,16 +98,33 @@ def _print_summary(summary: dict, out) -> None:
 
 
 def cmd_run(args) -> int:
+    """Validate, build and run a scene (``--dry-run``: build, print the estimate, stop)."""
     from . import runner
 
     mod = scenes.get(args.scene)
     values = resolve(mod.PARAMS, _overrides(args))
     scene = mod.build(values)
+    if args.dry_run:
+        from . import dryrun
+
+        print(dryrun.estimate(scene, log=sys.stderr).text())
+        return 0
     out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / args.scene
-    res = runner.run(scene, out, progress=False if args.no_progress else None)
+    import signal
+
+    def _stop(signum, frame):  # SIGTERM: stop like Ctrl-C, keeping what was computed
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, _stop)
+    try:
+        res = runner.run(scene, out, progress=False if args.no_progress else None)
+    finally:
+        signal.signal(signal.SIGTERM, old)
     if runner._rank() == 0:
         _print_summary(res.summary, sys.stdout)
         print(f"[fsi] outputs in {out}/ (summary.json, history.csv, history.png, particles.xdmf)")
+    if res.summary.get("status") == "interrupted":
+        return 130
     return 0 if res.ok else 3
 
 
@@ -113,6 +133,11 @@ def cmd_show(args) -> int:
     print(f"scene {args.scene}: {(mod.__doc__ or '').strip().splitlines()[0]}")
     print("parameters (--set NAME=VALUE):")
     print(describe(mod.PARAMS))
+    left = getattr(mod, "LEAVES_OUT", None)
+    if left:
+        print("what this scene leaves out, and why:")
+        for line in left:
+            print(f"  - {line}")
     return 0
 
 
@@ -124,39 +149,68 @@ def cmd_list(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    """Run the scene over the product of --vary lists; print results and wall time."""
-    from . import runner
+    """Validate the whole grid, run it in parallel, write the tables, plots and advice."""
+    from . import sweep
 
-    mod = scenes.get(args.scene)
-    base = _overrides(args)
-    axes = []
-    for it in args.vary:
-        if "=" not in it:
-            raise ParameterError(f"--vary expects NAME=V1,V2,..., got {it!r}")
-        k, vals = it.split("=", 1)
-        axes.append((k.strip().replace("-", "_"), [s for s in vals.split(",") if s]))
-    rows = []
+    plan = sweep.plan_sweep(
+        args.scene, args.grid, _overrides(args), zip_axes=args.zip, ref=args.ref,
+        map_axes=args.map,
+    )  # fmt: skip
+    tol = sweep.parse_tolerance(args.advise, "--advise") if args.advise is not None else None
+    jobs, threads = sweep.worker_layout(len(plan.points), args.jobs, args.threads)
     root = pathlib.Path(args.out) if args.out else pathlib.Path("results") / f"sweep-{args.scene}"
-    combos = list(itertools.product(*[vals for _, vals in axes]))
-    # validate every combination before running any
-    for combo in combos:
-        resolve(mod.PARAMS, {**base, **{k: v for (k, _), v in zip(axes, combo, strict=True)}})
-    for combo in combos:
-        ov = {**base, **{k: v for (k, _), v in zip(axes, combo, strict=True)}}
-        tag = "_".join(f"{k}={v}" for (k, _), v in zip(axes, combo, strict=True)) or "base"
-        scene = mod.build(resolve(mod.PARAMS, ov))
-        res = runner.run(scene, root / tag, progress=False)
-        row = {
-            "case": tag,
-            "status": res.summary["status"],
-            "wall_time_s": res.summary["wall_time_s"],
-        }
-        row.update({k: v for k, v in res.results.items() if not isinstance(v, list)})
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    if runner._rank() == 0:
-        root.mkdir(parents=True, exist_ok=True)
-        (root / "sweep.json").write_text(json.dumps(rows, indent=2))
+    meta = {**plan.meta(), "jobs": jobs, "threads": threads, "command": " ".join(sys.argv)}
+    print(
+        f"[sweep] {args.scene}: {len(plan.points)} runs over {', '.join(plan.axis_names)}, "
+        f"{jobs} at a time x {threads} thread(s), in {root}/",
+        file=sys.stderr,
+    )
+    res = sweep.run_sweep(
+        plan, root, jobs=jobs, threads=threads,
+        after_each=lambda rows: sweep.write_tables(root, meta, rows),
+    )  # fmt: skip
+    notes = []
+    advice_text = None
+    code = 0
+    if tol is not None:
+        try:
+            advice_text = sweep.advise(res.rows, tol, args.metric).text(plan.axis_names)
+            notes.append("## Advisor\n\n```\n" + advice_text + "\n```")
+        except ParameterError as exc:
+            print(f"fsi: error: {exc}", file=sys.stderr)
+            code = 2
+    sweep.write_tables(root, meta, res.rows, notes)
+    try:
+        pngs = sweep.write_plots(root, meta, res.rows)
+    except Exception as exc:  # the tables matter more than the pictures
+        print(f"[sweep] could not draw the plots: {exc}", file=sys.stderr)
+        pngs = []
+    for r in res.rows:
+        what = r["status"] + (" (resumed)" if r.get("resumed") else "")
+        wall = f", wall {r['wall_time_s']:.3g} s" if r.get("wall_time_s") is not None else ""
+        diag = f": {r['diagnosis_quantity']}" if r.get("diagnosis_quantity") else ""
+        print(f"[sweep] {r['run']} {r['case']}: {what}{wall}{diag}")
+    if advice_text:
+        print(advice_text)
+    files = ["sweep.csv", "sweep.md", "sweep.json", *[p.name for p in pngs]]
+    print(f"[sweep] {res.ran} run, {res.skipped} resumed; outputs in {root}/: {', '.join(files)}")
+    if res.interrupted:
+        print(
+            f"[sweep] interrupted: the finished runs are kept in {root}/; rerun the same "
+            "command to resume",
+            file=sys.stderr,
+        )
+        return 130
+    return code
+
+
+def cmd_advise(args) -> int:
+    """Read a sweep folder's sweep.json and print the cheapest settings within the tolerance."""
+    from . import sweep
+
+    tol = sweep.parse_tolerance(args.within, "--within")
+    meta, rows = sweep.load_study(args.dir)
+    print(sweep.advise(rows, tol, args.metric).text(list(meta.get("axes", {}))))
     return 0
 
 
@@ -167,18 +221,59 @@ def main(argv=None) -> int:
     _add_scene_flags(p)
     p.add_argument("--out", help="output directory (default results/SCENE)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar/lines")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="build only: print particles, elements, contact segments, estimated steps and "
+        "wall time (throughput measured once, cached in ~/.cache/sph-fem-fsi/throughput.json)",
+    )
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("show", help="list a scene's parameters")
     p.add_argument("scene")
     p.set_defaults(func=cmd_show)
     p = sub.add_parser("list", help="list the scenes")
     p.set_defaults(func=cmd_list)
-    p = sub.add_parser("sweep", help="run a scene over parameter lists")
+    p = sub.add_parser(
+        "sweep",
+        help="run a scene over a grid of parameter values (parallel, resumable)",
+        description="Run SCENE over the product of the --grid axes (or paired, --zip), each "
+        "run in DIR/run_XXX; writes sweep.csv, sweep.md, sweep.json and PNGs. See docs/sweep.md.",
+    )
     _add_scene_flags(p)
-    p.add_argument("--vary", action="append", default=[], metavar="NAME=V1,V2,...")
-    p.add_argument("--out")
+    p.add_argument(
+        "--grid", "--vary", dest="grid", action="append", default=[],
+        metavar="NAME=V1,V2,...|NAME=LO:HI:STEP",
+        help="an axis: a list of values or a range (HI included); repeat for more axes",
+    )  # fmt: skip
+    p.add_argument("--zip", action="store_true", help="pair the axes (equal lengths)")
+    p.add_argument("--out", help="sweep folder (default results/sweep-SCENE)")
+    p.add_argument("--jobs", type=int, help="runs at a time (default: the cores)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        help="threads per run (default cores / jobs; jobs x threads <= cores)",
+    )
+    p.add_argument(
+        "--ref", metavar="NAME=VALUE,...", help="reference run of ER/ER_ref (default the first)"
+    )
+    p.add_argument(
+        "--advise", metavar="TOL", help="print the cheapest settings within TOL (5%% or 0.05)"
+    )
+    p.add_argument("--metric", help="error column for --advise (default the first)")
+    p.add_argument(
+        "--map", nargs="?", const="", default=None, metavar="X,Y",
+        help="stability map over two axes (default the first two) in sweep_map.png",
+    )  # fmt: skip
     p.set_defaults(func=cmd_sweep)
-    args = ap.parse_args(argv)
+    p = sub.add_parser("advise", help="cheapest settings of a finished sweep within a tolerance")
+    p.add_argument("dir", help="a sweep folder (holding sweep.json)")
+    p.add_argument("--within", required=True, metavar="TOL", help="tolerance: 5%% or 0.05")
+    p.add_argument("--metric", help="error column (default the first)")
+    p.set_defaults(func=cmd_advise)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return args.func(args)
     except ParameterError as exc:
