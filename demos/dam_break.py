@@ -44,7 +44,6 @@ for dp in spacings:
     err = r.get("martin_moyce_mean_abs_rel_error", float("nan"))
     n = res.summary["particles"]["total"]
     say(
-        f"{dp:8.4f} {n:10d} {res.summary['wall_time_s']:9.1f} {r['front_final_m']:10.4f} "
-        f"{err:9.3f}"
+        f"{dp:8.4f} {n:10d} {res.summary['wall_time_s']:9.1f} {r['front_final_m']:10.4f} {err:9.3f}"
     )
 say("outputs in results/demo-dam-break/ (open particles.xdmf in ParaView)")

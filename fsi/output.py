@@ -613,7 +613,8 @@ def plot_history(
             subplot that says so.
         references: objects with attributes ``column``, ``label``, ``values`` and ``t``
             (e.g. :class:`fsi.scene.Reference`): ``t`` None and ``values`` a scalar draws a
-            horizontal line; otherwise the curve (t, values). Drawn dashed on the subplot of
+            horizontal line; ``values`` a str names another history column drawn as the
+            reference curve; otherwise the curve (t, values). Drawn dashed on the subplot of
             their column; references to other columns are ignored.
         path_png: output file (parent folders are created).
         title: figure title.
@@ -653,7 +654,12 @@ def plot_history(
             color = f"C{k + 1}"
             label = str(getattr(ref, "label", "reference"))
             rt = getattr(ref, "t", None)
-            if rt is None:
+            if isinstance(ref.values, str):  # another history column drawn as the reference
+                if ref.values in history and len(t) == len(history[ref.values]):
+                    ax.plot(t, np.asarray(history[ref.values], dtype=float), "--", lw=1.2,
+                            color=color, label=label)  # fmt: skip
+                    has_ref = True
+            elif rt is None:
                 v = float(np.asarray(ref.values, dtype=float).reshape(-1)[0])
                 if math.isfinite(v):
                     ax.axhline(v, ls="--", lw=1.2, color=color, label=label)

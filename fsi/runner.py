@@ -82,12 +82,16 @@ class _Recorder:
         so = scene.solid
         if out_dir is not None and so is not None and hasattr(so, "set_output"):
             so.set_output(out_dir / "solid.xdmf")  # collective: every rank calls it
+        self.snap_times = sorted(scene.snapshot_times) if self.root else []
+        self.snap_paths: list[str] = []
+        self.timings = {"gauges": 0.0, "fields": 0.0, "snapshots": 0.0}
         self.progress = output.Progress(
             scene.t_end, enabled=(progress if _rank() == 0 else False), desc=scene.name
         )
 
     def sample(self, probe: Probe, force: bool = False) -> None:
         sc = self.scene
+        t0 = time.perf_counter()
         if force or probe.t >= self.next_hist - 1e-12:
             row = [probe.t, probe.step]
             for g in sc.gauges:
@@ -99,10 +103,48 @@ class _Recorder:
             if self.hist is not None:
                 self.hist.write(row)
             self.next_hist = probe.t + sc.history_interval
+        t1 = time.perf_counter()
         if force or (sc.field_interval > 0 and probe.t >= self.next_field - 1e-12):
             self.write_fields(probe)
             self.next_field = probe.t + sc.field_interval
+        t2 = time.perf_counter()
+        while self.snap_times and probe.t >= self.snap_times[0] - 1e-12:
+            self.snap_times.pop(0)
+            self.snapshot(probe)
+        t3 = time.perf_counter()
+        self.timings["gauges"] += t1 - t0
+        self.timings["fields"] += t2 - t1
+        self.timings["snapshots"] += t3 - t2
         self.progress.update(probe.t, probe.step)
+
+    def snapshot(self, probe: Probe) -> None:
+        """A PNG of the particles (speed) with the structure drawn in, at probe.t."""
+        fl = self.scene.fluid
+        if fl is None or self.out_dir is None:
+            return
+        from . import snapshots
+
+        s = fl.state
+        surface = None
+        so = self.scene.solid
+        if so is not None:
+            try:
+                xs, _ = so.surface_state()
+                surface = (np.asarray(xs), np.asarray(so.surface().segments))
+            except Exception:  # a user's solid without a drawable surface
+                surface = None
+        speed = np.sqrt(np.einsum("ij,ij->i", s.v, s.v))
+        path = self.out_dir / f"snapshot_{probe.t:07.3f}s.png"
+        try:
+            snapshots.write_snapshot(
+                path, s.x, speed, dim=fl.cfg.dim, kind=s.kind, quantity="speed", unit="m/s",
+                t=probe.t, surface=surface, title=self.scene.name, spacing=fl.cfg.dp,
+                **self.scene.snapshot_view,
+            )  # fmt: skip
+            self.snap_paths.append(str(path))
+        except Exception as exc:  # a picture must never stop a run
+            if self.log:
+                self.log.error(f"snapshot at t = {probe.t:.4g} s failed: {exc}")
 
     def write_fields(self, probe: Probe) -> None:
         fl = self.scene.fluid
@@ -203,6 +245,13 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
             loop_info = _solid_only(scene, rec)
         else:
             raise ValueError(f"scene {scene.name} has neither a fluid nor a solid")
+    except KeyboardInterrupt:
+        # Ctrl-C or SIGTERM: keep everything computed so far, and say so
+        status = "interrupted"
+        diagnosis = {"message": "interrupted (Ctrl-C / SIGTERM) before t_end"}
+        if rec.log:
+            rec.log.error("interrupted before t_end")
+        print("[fsi] interrupted: writing the summary of what was computed", file=sys.stderr)
     except Exception as exc:
         from fluid_sph.solver import SimulationUnstable
 
@@ -226,6 +275,16 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
     history = rec.history()
     rec.close()
     summary = _summary(scene, history, wall, status, diagnosis, loop_info)
+    summary["output_timings_s"] = dict(rec.timings)
+    summary["wall_time_shares"] = _shares(summary, wall)
+    if rec.snap_paths:
+        summary["snapshots"] = [pathlib.Path(p).name for p in rec.snap_paths]
+    if rec.root and scene.plots is not None and len(history.get("t", [])) > 3:
+        try:
+            figs = scene.plots(history, summary.get("results", {}), out_dir)
+            summary["figures"] = [pathlib.Path(p).name for p in figs]
+        except Exception as exc:  # figures must not lose the summary
+            summary["figures_error"] = str(exc)
     if rec.root:
         output.write_summary(out_dir / "summary.json", summary)
         if scene.plot_columns and len(history.get("t", [])) > 1:
@@ -237,6 +296,27 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
             rec.log.info(f"finished: {status}, wall time {wall:.1f} s")
             rec.log.close()
     return RunResult(summary=summary, history=history, out_dir=out_dir)
+
+
+def _shares(summary: dict, wall: float) -> dict:
+    """Fractions of the wall time in fluid, contact, solid, gauges + output, and the rest.
+
+    From the coupler's timings (coupled scenes) or the fluid's own (fluid-only scenes); the
+    observer's time is split by the recorder into gauges, fields and snapshots.
+    """
+    if wall <= 0:
+        return {}
+    ct = summary.get("coupler_timings_s")
+    ot = summary.get("output_timings_s", {})
+    out_t = sum(ot.values())
+    if ct:
+        parts = {"fluid": ct["fluid"], "contact": ct["contact"], "solid": ct["solid"]}
+    else:
+        ft = summary.get("fluid_timings_s", {})
+        parts = {"fluid": sum(ft.values())} if ft else {}
+    parts["gauges_and_output"] = out_t
+    parts["other"] = max(0.0, wall - sum(parts.values()))
+    return {k: val / wall for k, val in parts.items()}
 
 
 def _plain(v):
@@ -258,6 +338,7 @@ def _summary(scene, history, wall, status, diagnosis, loop_info) -> dict:
         "python": platform.python_version(),
         "command": " ".join(sys.argv),
         "notes": list(scene.notes),
+        "force_scale": scene.force_scale,
     }
     s.update({k: _plain(v) for k, v in loop_info.items()})
     fl = scene.fluid

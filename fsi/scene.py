@@ -63,6 +63,12 @@ class Scene:
         field_interval: time between particle/solid field outputs, s (<= 0: first and last only).
         history_interval: time between history samples, s (0: every step).
         notes: free text lines recorded in summary.json.
+        plots: f(history, results, out_dir) -> list of PNG paths, the scene's own figures
+            (force against the experiment, ...), drawn after the run on rank 0.
+        snapshot_times: times (s) of the snapshot PNGs of the particles (empty: none).
+        snapshot_view: keyword arguments for fsi.snapshots.write_snapshot (view, slice...).
+        force_scale: factor on the contact force a gauge reports (2 when a symmetry plane
+            halves the tank through the structure), recorded in summary.json.
     """
 
     name: str
@@ -80,3 +86,7 @@ class Scene:
     field_interval: float = 0.0
     history_interval: float = 0.0
     notes: list[str] = field(default_factory=list)
+    plots: Callable[[dict, dict, Any], list] | None = None
+    snapshot_times: list[float] = field(default_factory=list)
+    snapshot_view: dict = field(default_factory=dict)
+    force_scale: float = 1.0

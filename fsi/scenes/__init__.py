@@ -10,6 +10,8 @@ SCENES = {
     "dam-break": "fsi.scenes.dam_break",
     "plate-pressure": "fsi.scenes.plate_pressure",
     "hydrostatic-plate": "fsi.scenes.hydrostatic_plate",
+    "dam-break-column": "fsi.scenes.dam_break_column",
+    "moving-column": "fsi.scenes.moving_column",
 }
 
 DEFAULT_SCENE = "dam-break"

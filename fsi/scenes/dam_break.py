@@ -33,6 +33,16 @@ MARTIN_MOYCE = (
     pathlib.Path(__file__).resolve().parent.parent / "data" / "martin_moyce_1952_n2_2.csv"
 )
 
+LEAVES_OUT = [
+    "the gate and its lifting (the column is released at t = 0; Martin & Moyce's front "
+    "lags the model's by the gate's opening time)",
+    "bed friction and surface tension (the bed is dynamic boundary particles, free slip "
+    "at the particle scale)",
+    "the third dimension by default (--dim 3 adds it; the front speed agrees within the "
+    "figures in the README)",
+]
+
+
 PARAMS = common.fluid_params(dp=0.01, t_end=1.0, field_interval=0.02) + [
     Param("tank_length", 1.6, "m", "tank length in x", low=0.01, high=100.0),
     Param("tank_height", 0.75, "m", "tank wall height", low=0.01, high=100.0),
@@ -88,12 +98,20 @@ def build(values: dict) -> Scene:
         sel = (s.kind == 0) & (s.x[:, -1] < band)
         return [float(s.x[sel, 0].max()) if sel.any() else math.nan]
 
+    e_start = {}
+
     def energy(pr):
         f = pr.fluid
         if f.energy is None:
-            return [0.0, 0.0, 0.0, math.nan]
+            return [0.0, 0.0, 0.0, math.nan, math.nan, math.nan, math.nan]
         ke, pe, ie = f.energy
-        return [ke, pe, ie, ke + pe + ie - f.external_work]
+        total = ke + pe + ie - f.external_work
+        e_start.setdefault("total", total)
+        e_start.setdefault("pe", pe)
+        # the drift against the released potential energy and the scheme's own first-order
+        # error estimate (it loses about dt^2/2 sum m|a|^2 per step: drift ~ -estimate)
+        return [ke, pe, ie, total, total - e_start["total"], -f.energy_error_estimate,
+                e_start["pe"] - pe]  # fmt: skip
 
     mm_t, mm_z = martin_moyce()
     square = abs(col_h / a - 2.0) < 0.01
@@ -129,7 +147,10 @@ def build(values: dict) -> Scene:
                 out["martin_moyce_max_abs_rel_error"] = float(np.max(np.abs(rel)))
         return out
 
-    refs = []
+    refs = [
+        Reference("energy_drift_J", "- scheme's error estimate", "minus_error_estimate_J"),
+        Reference("pe_released_J", "kinetic energy", "ke_J"),
+    ]
     if square:
         refs.append(
             Reference("front_m", "Martin & Moyce 1952 (n^2 = 2)", mm_z * a, t=mm_t / scale_t)
@@ -147,10 +168,21 @@ def build(values: dict) -> Scene:
         fluid=fluid,
         gauges=[
             Gauge(["front_m"], front),
-            Gauge(["ke_J", "pe_J", "ie_J", "e_total_J"], energy),
+            Gauge(
+                [
+                    "ke_J",
+                    "pe_J",
+                    "ie_J",
+                    "e_total_J",
+                    "energy_drift_J",
+                    "minus_error_estimate_J",
+                    "pe_released_J",
+                ],
+                energy,
+            ),  # fmt: skip
         ],
         results=results,
-        plot_columns=["front_m", "ke_J", "e_total_J"],
+        plot_columns=["front_m", "pe_released_J", "energy_drift_J"],
         references=refs,
         field_interval=v["field_interval"],
         history_interval=v["history_interval"],

@@ -22,12 +22,24 @@ from ..params import Param
 from ..scene import Gauge, Reference, Scene
 from . import common
 
+LEAVES_OUT = [
+    "any motion: the column starts at hydrostatic rest (densities from the EOS inverted "
+    "for rho0 g (H - z)), so the run measures how well rest is kept",
+    "the third dimension by default (--dim 3)",
+]
+
+
 PARAMS = common.fluid_params(dp=0.02, t_end=2.0, field_interval=0.1) + [
     Param("tank_width", 0.5, "m", "tank width in x (and y in 3D)", low=0.01, high=100.0),
     Param("water_depth", 0.5, "m", "water depth H", low=0.01, high=100.0),
     Param("tank_height", 0.75, "m", "tank wall height (>= water depth)", low=0.01, high=100.0),
-    Param("sides", "walls", "-", "side boundaries: wall particles or symmetry planes",
-          choices=("walls", "symmetry")),  # fmt: skip
+    Param(
+        "sides",
+        "walls",
+        "-",
+        "side boundaries: wall particles or symmetry planes",
+        choices=("walls", "symmetry"),
+    ),  # fmt: skip
     Param(
         "probe_height", 0.02, "m", "height of the pressure probe above the bed", low=0.0, high=100.0
     ),  # fmt: skip

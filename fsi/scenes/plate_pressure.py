@@ -26,6 +26,12 @@ from fsi.scene import Gauge, Reference, Scene
 
 from . import common
 
+LEAVES_OUT = [
+    "the fluid: a uniform pressure stands for the water column (no SPH particles, no "
+    "contact), so the solid is checked alone against plate theory",
+]
+
+
 PARAMS: list[Param] = [
     Param("dim", 2, "-", "spatial dimension: 2 (plane strain) or 3 (slice)", choices=(2, 3)),
     Param("length", 1.0, "m", "span between the clamped ends", low=0.0, low_open=True),

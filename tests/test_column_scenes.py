@@ -1,0 +1,299 @@
+"""The flow-force scenes (paper sections 4.2 and 5): built right, bad input refused, short runs.
+
+Geometry checks are exact (lattice counts, the column's position and faces); the short runs
+check that every output is written and the gauges see the physics they name.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import fsi
+from fsi.params import ParameterError
+from fsi.scenes import columns
+from fsi.scenes.moving_column import velocity_profile
+
+COARSE = dict(dp=0.025, snapshot_times="none", field_interval=0.0)
+
+
+def _lattice_count(lo, hi, dp):
+    return int(np.prod(np.maximum(np.round((np.asarray(hi) - np.asarray(lo)) / dp), 0)))
+
+
+# ------------------------------------------------------------------ dam-break-column
+
+
+def test_dam_break_column_is_built_as_the_experiment():
+    """Counts, volumes, masses and the column's faces at dp = 0.02 m (half tank)."""
+    dp = 0.02
+    sc = fsi.api.build_scene("dam-break-column", dp=dp, snapshot_times="none")
+    s = sc.fluid.state
+    fl = s.kind == 0
+    # half tank (symmetry plane y = 0): water 20 x 15 x 15 = 4500 particles, bed one layer
+    # (0.01 m asked, round(0.5) -> at least 1) of 60 x 15 less the column's footprint with
+    # its contact thickness: x in (0.89, 1.03) -> 7 columns x 4 rows (y < 0.07) = 28
+    water = _lattice_count([0, 0, 0], [0.4, 0.305, 0.3], dp)
+    bed = _lattice_count([0.4, 0, 0], [1.6, 0.305, dp], dp)
+    xs = 0.4 + (np.arange(60) + 0.5) * dp
+    ys = (np.arange(15) + 0.5) * dp
+    blocked = np.sum((xs > 0.9 - dp / 2) & (xs < 1.02 + dp / 2)) * np.sum(ys < 0.06 + dp / 2)
+    assert fl.sum() == water + bed - blocked
+    # every fluid particle at least a contact thickness outside the column
+    x = s.x[fl]
+    gap = np.maximum.reduce([0.9 - x[:, 0], x[:, 0] - 1.02, np.abs(x[:, 1]) - 0.06])
+    assert gap.min() >= 0.5 * dp - 1e-12
+    # hydrostatic rest: the water's mass is rho V within the EOS's compression (< 1 %)
+    vol = (water + bed - blocked) * dp**3
+    assert np.sum(s.m[fl]) / (1000.0 * vol) == pytest.approx(1.0, abs=0.02)
+    # the column's wetted faces: 4 sides of 3 x 19 quads spanning the 0.12 x 0.12 x 0.75 box
+    xn, _ = sc.solid.surface_state()
+    seg = sc.solid.surface().segments
+    assert seg.shape == (4 * 3 * 20, 4)  # 0.79 m in layers of 0.04 m
+    # (its faces reach down through the two floor layers, so the base edge is below the water)
+    assert np.allclose(xn.min(axis=0), [0.90, -0.06, -2 * dp]) and np.allclose(
+        xn.max(axis=0), [1.02, 0.06, 0.75]
+    )
+    assert sc.force_scale == 2.0
+    # no wall particle inside the tank: two layers outside each wetted side, none at y < 0
+    w = s.x[~fl]
+    assert w[:, 1].min() > 0.0 and w[:, 0].min() == pytest.approx(-1.5 * dp)
+
+
+def test_full_tank_has_twice_the_particles_of_the_half():
+    half = fsi.api.build_scene("dam-break-column", dp=0.02, snapshot_times="none")
+    full = fsi.api.build_scene(
+        "dam-break-column", dp=0.02, snapshot_times="none", symmetry="off"
+    )
+    assert full.force_scale == 1.0
+    # 0.61 / 0.02 -> 30 lattice rows across the full tank, 15 in the half: the counts differ
+    # only where the full lattice (not symmetric about y = 0 then) meets the column's
+    # footprint, at most the 28 bed particles cleared from one half
+    nf_half, nf_full = half.fluid.n_fluid, full.fluid.n_fluid
+    assert abs(nf_full - 2 * nf_half) <= 28
+
+
+@pytest.mark.parametrize(
+    "over, name",
+    [
+        (dict(column_x=1.58), "column"),  # sticks out of the far wall
+        (dict(column_y=0.3), "column"),  # out of the side wall
+        (dict(column_x=0.45), "column_x"),  # overlaps the initial water
+        (dict(water_length=2.0), "water_length"),
+        (dict(water_height=0.9), "water_height"),
+        (dict(section="circle"), "section"),
+        (dict(dp=-0.01), "dp"),
+        (dict(bed_depth=-0.01), "bed_depth"),
+        (dict(symmetry="on", column_y=0.1), "symmetry"),
+        (dict(symmetry="on", solid="elastic"), "symmetry"),
+        (dict(snapshot_times="soon"), "snapshot_times"),
+    ],
+)
+def test_dam_break_column_bad_input(over, name):
+    with pytest.raises(ParameterError, match=name):
+        fsi.api.build_scene("dam-break-column", **over)
+
+
+# ------------------------------------------------------------------ moving-column
+
+
+def test_velocity_profile_is_smooth_and_reaches_the_top_speed():
+    """Rest, half-cosine ramp, constant speed: u, du/dt and the travel agree with each other.
+
+    The travel is checked against a trapezoidal integral of u on 20,001 points (error
+    ~ U T^2 / n^2 ~ 1e-10 m) and du/dt against a central difference of u (error ~ 1e-7).
+    """
+    rest, end, U = 0.2, 0.35, 1.4
+    t = np.linspace(0.0, 1.0, 20001)
+    u, a, x = velocity_profile(t, rest, end, U)
+    assert np.all(u[t <= rest] == 0.0) and np.allclose(u[t >= end], U)
+    mid = velocity_profile(0.5 * (rest + end), rest, end, U)
+    assert float(mid[0]) == pytest.approx(0.5 * U)
+    assert float(mid[1]) == pytest.approx(U * np.pi / (2 * (end - rest)))  # peak accel
+    trap = np.concatenate([[0.0], np.cumsum(0.5 * (u[1:] + u[:-1]) * np.diff(t))])
+    assert np.max(np.abs(trap - x)) < 1e-8
+    du = np.gradient(u, t)
+    inner = (t > rest + 1e-3) & (t < end - 1e-3)
+    assert np.max(np.abs(du - a)[inner]) < 1e-3 * U / (end - rest)
+    # the travel over the ramp is U T / 2
+    assert float(velocity_profile(end, rest, end, U)[2]) == pytest.approx(0.5 * U * (end - rest))
+
+
+def test_prescribed_column_follows_the_profile():
+    sc = fsi.api.build_scene("moving-column", **COARSE)
+    col = sc.solid
+    x0 = col.surface_state()[0].copy()
+    dt = 1e-3
+    for _ in range(500):
+        col.advance(dt)
+    travel = float(velocity_profile(0.5, 0.2, 0.35, 1.4)[2])
+    # midpoint rule on a smooth u: error ~ dt^2 max|u''| t / 24 ~ 1e-6 m
+    assert col.surface_state()[0][:, 0] - x0[:, 0] == pytest.approx(np.full(x0.shape[0], travel), abs=1e-5)
+
+
+def test_surface_elevation_on_a_known_free_surface():
+    """A lattice block h deep has its surface at h (eta = 0); a raised patch reads its rise."""
+    dp, h = 0.01, 0.1
+    ax = (np.arange(20) + 0.5) * dp
+    az = (np.arange(10) + 0.5) * dp
+    X, Y, Z = np.meshgrid(ax, ax, az, indexing="ij")
+    x = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    kind = np.zeros(x.shape[0], dtype=np.int8)
+    assert columns.surface_elevation(x, kind, (0.1, 0.1), 1.5 * dp, dp, h) == pytest.approx(0.0)
+    # three more layers in a 4 x 4 patch around (0.1, 0.1): eta = 0.03 there, 0 far away
+    patch = (np.abs(x[:, 0] - 0.1) < 0.02) & (np.abs(x[:, 1] - 0.1) < 0.02) & (x[:, 2] > 0.09)
+    extra = np.concatenate([x[patch] + [0, 0, k * dp] for k in (1, 2, 3)])
+    x2 = np.concatenate([x, extra])
+    k2 = np.zeros(x2.shape[0], dtype=np.int8)
+    assert columns.surface_elevation(x2, k2, (0.1, 0.1), 1.5 * dp, dp, h) == pytest.approx(0.03)
+    assert columns.surface_elevation(x2, k2, (0.02, 0.02), 1.5 * dp, dp, h) == pytest.approx(0.0)
+    assert math.isnan(columns.surface_elevation(x, kind, (5.0, 5.0), 1.5 * dp, dp, h))
+
+
+@pytest.mark.parametrize(
+    "section, D, A", [("hollow-cylinder", 0.12, math.pi * 0.0036), ("square", 0.12, 0.0144),
+                      ("diamond", 0.12 * math.sqrt(2), 0.0144)],
+)  # fmt: skip
+def test_moving_column_sections(section, D, A):
+    sc = fsi.api.build_scene("moving-column", section=section, **COARSE)
+    xn, _ = sc.solid.surface_state()
+    # the column stands through the floor's two boundary layers, 0.4 m high, centred at
+    # (0.2, 0.15)
+    assert xn[:, 2].min() == pytest.approx(-2 * COARSE["dp"]) and xn[:, 2].max() == pytest.approx(0.4)
+    assert 0.5 * (xn[:, 1].min() + xn[:, 1].max()) == pytest.approx(0.15)
+    assert 0.5 * (xn[:, 0].min() + xn[:, 0].max()) == pytest.approx(0.2)
+    note = next(n for n in sc.notes if n.startswith("section"))
+    assert f"D = {D:.4g} m" in note and f"A = {A:.4g} m^2" in note
+
+
+@pytest.mark.parametrize(
+    "over, name",
+    [
+        (dict(ramp_end=0.1), "ramp_end"),  # ends before it starts (rest 0.2 s)
+        (dict(top_speed=-1.0), "top_speed"),
+        (dict(water_depth=-0.1), "water_depth"),
+        (dict(section="hexagon"), "section"),
+        (dict(t_end=3.0), "t_end"),  # runs into the far wall
+        (dict(x_start=0.01), "column"),  # sticks out of the near wall
+        (dict(inner_diameter=0.2), "inner_diameter"),
+    ],
+)
+def test_moving_column_bad_input(over, name):
+    with pytest.raises(ParameterError, match=name):
+        fsi.api.build_scene("moving-column", **over)
+
+
+# ------------------------------------------------------------------ runs and the solid swap
+
+
+def test_dam_break_column_short_run_writes_everything(tmp_path):
+    res = fsi.run(
+        "dam-break-column", out=tmp_path, progress=False, t_end=0.03, dp=0.03,
+        snapshot_times="0.03",
+    )  # fmt: skip
+    assert res.ok
+    for name in ("summary.json", "history.csv", "force.png", "velocity.png", "particles.xdmf"):
+        assert (tmp_path / name).exists(), name
+    assert list(tmp_path.glob("snapshot_*.png"))
+    s = json.loads((tmp_path / "summary.json").read_text())
+    shares = s["wall_time_shares"]
+    assert set(shares) >= {"fluid", "contact", "solid", "gauges_and_output"}
+    assert sum(shares.values()) == pytest.approx(1.0, abs=1e-6)
+    r = s["results"]
+    assert set(r["rms_error_N"]) == {"I", "II", "III", "I+II", "I+II+III"}
+    # the wave has not reached the column at 0.03 s: the force stays a bed-layer pressure
+    # (1 layer of 0.04 m at rho g 0.04 ~ 400 Pa on 0.12 x 0.04 m faces: ~2 N per face)
+    assert abs(r["peak_force_raw_N"]) < 5.0
+
+
+class _Fake:
+    """A minimal user solid for the swap tests: a fixed column face."""
+
+    def __init__(self, x, seg, dim=3):
+        from coupling.protocols import SurfaceTopology
+
+        self.dim = dim
+        self.time = 0.0
+        self.x = x
+        self._t = SurfaceTopology(seg, np.ones(seg.shape[0]), x.shape[0], "fake")
+        self.f = np.zeros_like(x)
+
+    def surface(self):
+        return self._t
+
+    def surface_state(self):
+        return self.x.copy(), np.zeros_like(self.x)
+
+    def apply_surface_forces(self, f):
+        self.f = f
+
+    def advance(self, dt):
+        self.time += dt
+
+    def stable_dt(self):
+        return math.inf
+
+
+def _fake_column(center=(0.96, 0.0)):
+    from coupling.shapes import column_surface
+
+    x, seg = column_surface("square", center=center, size=0.12, height=0.75, element_size=0.04)
+    return _Fake(x, seg)
+
+
+def test_user_solid_is_coupled_through_the_protocol(tmp_path):
+    fake = _fake_column()
+    res = fsi.run("dam-break-column", solid=fake, out=tmp_path, progress=False, t_end=0.01,
+                  dp=0.03, snapshot_times="none")  # fmt: skip
+    assert res.ok
+    assert res.summary["parameters"]["solid"] == "user:_Fake"
+    assert res.summary["force_scale"] == 1.0  # a user's solid gets the full tank
+    # the scene's force gauge is what the protocol received: the nodal forces held
+    assert res.history["fx_N"][-1] == pytest.approx(float(fake.f[:, 0].sum()), abs=1e-9)
+
+
+def test_user_solid_that_does_not_fit_is_refused():
+    fake = _fake_column(center=(1.7, 0.0))  # outside the tank
+    with pytest.raises(ParameterError, match="outside the tank"):
+        fsi.api.build_scene("dam-break-column", solid=fake)
+    from coupling.rigid import line_surface
+
+    x2, s2 = line_surface((1.0, 0.1), (0.9, 0.1), 2)
+    with pytest.raises(ParameterError, match="dim"):
+        fsi.api.build_scene("dam-break-column", solid=_Fake(x2, s2, dim=2))
+    with pytest.raises(ParameterError, match="SolidSolver"):
+        fsi.api.build_scene("moving-column", solid=object())
+    with pytest.raises(ParameterError, match="no solid object"):
+        fsi.api.build_scene("dam-break", solid=_fake_column())
+
+
+def test_moving_column_short_run(tmp_path):
+    res = fsi.run(
+        "moving-column", out=tmp_path, progress=False, t_end=0.06, rest_time=0.0,
+        ramp_end=0.05, **COARSE,
+    )  # fmt: skip
+    assert res.ok
+    h = res.history
+    # the column accelerates into the water: the water pushes back (negative x force) and
+    # piles up at the leading face
+    assert np.mean(h["fx_N"][-20:]) < 0.0
+    assert np.nanmax(h["eta_m"]) > 0.0
+    for name in ("forces.png", "eta.png", "summary.json"):
+        assert (tmp_path / name).exists()
+    r = res.results
+    assert "morison_with_eta_mean_N" in r and r["morison_with_eta_mean_N"] < 0.0
+
+
+@pytest.mark.parametrize("column_x", [0.955, 0.962, 0.97])
+def test_no_particle_starts_within_the_contact_thickness(column_x):
+    """Off-lattice column positions: particles 0.005 m (< th = dp/2) from a face are cleared."""
+    dp = 0.02
+    sc = fsi.api.build_scene(
+        "dam-break-column", dp=dp, column_x=column_x, snapshot_times="none"
+    )
+    s = sc.fluid.state
+    x = s.x[s.kind == 0]
+    lo, hi = column_x - 0.06, column_x + 0.06
+    gap = np.maximum.reduce([lo - x[:, 0], x[:, 0] - hi, np.abs(x[:, 1]) - 0.06])
+    assert gap.min() >= 0.5 * dp * (1 - 1e-6)
