@@ -128,6 +128,41 @@ def cmd_run(args) -> int:
     return 0 if res.ok else 3
 
 
+def cmd_reanalyse(args) -> int:
+    """Results and figures of a finished run, recomputed from its history (no stepping)."""
+    import json
+
+    from . import output
+
+    d = pathlib.Path(args.dir)
+    try:
+        summary = json.loads((d / "summary.json").read_text())
+        history = output.read_history(d / "history.csv")
+    except FileNotFoundError as exc:
+        raise ParameterError(
+            f"'{d}' is not a finished run folder: {exc.filename} missing"
+        ) from None
+    name = summary["scene"]
+    mod = scenes.get(name)
+    params = dict(summary["parameters"])
+    if str(params.get("solid", "")).startswith("user:"):
+        raise ParameterError(
+            f"run {d} coupled a user's solid ({params['solid']}); it cannot be rebuilt here"
+        )
+    known = {p.name for p in mod.PARAMS}
+    params = {k: val for k, val in params.items() if k in known}
+    params.update(_parse_sets(args.set))
+    scene = mod.build(resolve(mod.PARAMS, params))
+    results = scene.results(history, scene) if scene.results else {}
+    summary["results"] = results
+    summary["reanalysed"] = {"overrides": _parse_sets(args.set)}
+    if scene.plots is not None:
+        summary["figures"] = [pathlib.Path(p).name for p in scene.plots(history, results, d)]
+    output.write_summary(d / "summary.json", summary)
+    _print_summary(summary, sys.stdout)
+    return 0
+
+
 def cmd_show(args) -> int:
     mod = scenes.get(args.scene)
     print(f"scene {args.scene}: {(mod.__doc__ or '').strip().splitlines()[0]}")
@@ -270,6 +305,17 @@ def main(argv=None) -> int:
     p.add_argument("--within", required=True, metavar="TOL", help="tolerance: 5%% or 0.05")
     p.add_argument("--metric", help="error column (default the first)")
     p.set_defaults(func=cmd_advise)
+    p = sub.add_parser(
+        "reanalyse",
+        help="recompute a finished run's results and figures from its history.csv",
+        description="Rebuild the run's scene from the parameters in DIR/summary.json "
+        "(changed by --set, e.g. force_cutoff_hz or arrival_fraction: nothing is re-run), "
+        "recompute its results from DIR/history.csv and redraw its figures; summary.json "
+        "gets the new results and a 'reanalysed' record.",
+    )
+    p.add_argument("dir", help="a run folder (summary.json + history.csv)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    p.set_defaults(func=cmd_reanalyse)
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0

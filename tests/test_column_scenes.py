@@ -203,8 +203,18 @@ def test_dam_break_column_short_run_writes_everything(tmp_path):
     r = s["results"]
     assert set(r["rms_error_N"]) == {"I", "II", "III", "I+II", "I+II+III"}
     # the wave has not reached the column at 0.03 s: the force stays a bed-layer pressure
-    # (1 layer of 0.04 m at rho g 0.04 ~ 400 Pa on 0.12 x 0.04 m faces: ~2 N per face)
+    # (1 layer of 0.03 m at rho g 0.03 ~ 300 Pa on 0.12 x 0.03 m faces: ~1 N per face)
     assert abs(r["peak_force_raw_N"]) < 5.0
+    # the results recomputed from history.csv with another filter: same raw peak, and the
+    # filtered peak of a 5 Hz filter below the 20 Hz one's (a lower cutoff smooths more)
+    from fsi.cli import main
+
+    assert main(["reanalyse", str(tmp_path), "--set", "force_cutoff_hz=5"]) == 0
+    s2 = json.loads((tmp_path / "summary.json").read_text())
+    assert s2["reanalysed"]["overrides"] == {"force_cutoff_hz": "5"}
+    assert s2["results"]["peak_force_raw_N"] == r["peak_force_raw_N"]
+    assert s2["results"]["filter"].startswith("butterworth 5 Hz")
+    assert abs(s2["results"]["peak_force_N"]) <= abs(r["peak_force_N"]) + 1e-9
 
 
 class _Fake:

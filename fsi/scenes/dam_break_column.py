@@ -30,9 +30,11 @@ Gauges (history.csv), every step:
     contacts: particles in contact; vm_max_Pa (elastic): largest von Mises stress.
 
 Results (summary.json): peak raw and low-pass filtered force and their times, the arrival
-offset (first rise through ``arrival_fraction`` of the measured peak; offset = measured
-arrival - simulated arrival, added to the simulated times before every comparison, the same
-rule for every run), the RMS error of the filtered and the raw force over the regions I
+offset (first rise of the filtered force through ``arrival_fraction`` = 0.3 of the measured
+peak, 9.9 N: above the contact noise of the wet bed before the wave arrives (up to 5 N
+filtered at dp = 0.02 m), and on the steep measured front, which rises from 3 to 25 N in
+27 ms; offset = measured arrival - simulated arrival, added to the simulated times before
+every comparison, the same rule for every run), the RMS error of the filtered and the raw force over the regions I
 (0-1 s), II (1-2 s), III (2-3 s), I+II and I+II+III of Table 5 on the measured time axis,
 and the probe velocity's RMS error over the measured span.
 """
@@ -90,8 +92,9 @@ PARAMS = _fluid + _solid + [
           choices=forces.FILTERS),
     Param("force_cutoff_hz", 20.0, "Hz", "cutoff of the force filter", low=0.0,
           low_open=True, high=1e5),
-    Param("arrival_fraction", 0.1, "-",
-          "arrival = first rise of the force through this fraction of the measured peak",
+    Param("arrival_fraction", 0.3, "-",
+          "arrival = first rise of the filtered force through this fraction of the measured "
+          "peak (0.3: above the pre-arrival contact noise, on the steep front)",
           low=0.0, low_open=True, high=1.0, high_open=True),
     Param("vm_interval", 0.01, "s", "elastic column: time between von Mises samples",
           low=0.0, high=10.0),
