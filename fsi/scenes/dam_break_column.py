@@ -368,11 +368,20 @@ def analyse(hist: dict, v: dict, t_exp, f_exp, t_vel, u_vel) -> dict:
     out["rms_error_I_II_III_N"] = rms_f["I+II+III"]
     u = hist.get("u_probe_m_s")
     if u is not None:
+        # the measured velocity record has its own time origin (digitised from another figure:
+        # it starts at 2.1 m/s, after the front passed the probe), so it gets its own offset by
+        # the same rule: the first rise through arrival_fraction of its largest value
         uu = np.nan_to_num(u[ok])
+        uf = forces.lowpass(t, uu, v["force_cutoff_hz"], v["force_filter"])
+        off_u = forces.arrival_offset(t, uf, t_vel, u_vel, v["arrival_fraction"])
+        shift_u = off_u["offset_s"] if math.isfinite(off_u["offset_s"]) else 0.0
         rms_u = forces.region_rms(
-            t + shift, uu, t_vel, u_vel, {"measured span": [(t_vel[0], t_vel[-1] + 1e-9)]}
+            t + shift_u, uu, t_vel, u_vel, {"measured span": [(t_vel[0], t_vel[-1] + 1e-9)]}
         )
         out["velocity_rms_error_m_s"] = rms_u["measured span"]
+        out["velocity_time_offset_s"] = shift_u
+        out["velocity_peak_m_s"] = float(np.max(uf))
+        out["velocity_peak_measured_m_s"] = float(np.max(u_vel))
     if "vm_max_Pa" in hist:
         vm = hist["vm_max_Pa"][ok]
         good = np.isfinite(vm)
@@ -417,7 +426,7 @@ def plot_force_velocity(hist, res, v, t_exp, f_exp, t_vel, u_vel, out_dir) -> li
     rms = res.get("rms_error_N", {}) if isinstance(res, dict) else {}
     ax.set_title(
         f"dam-break-column: dp = {v['dp']:g} m, lambda = {v['h_factor']:g}, "
-        f"{v['eos']}; peak {pk:.1f} N (measured 33.1 N), RMS I+II+III "
+        f"{v['eos']}\npeak {pk:.1f} N (measured 33.1 N), RMS I+II+III "
         f"{rms.get('I+II+III', math.nan):.2f} N"
     )
     ax.legend(loc="upper right", fontsize=8)
@@ -428,10 +437,11 @@ def plot_force_velocity(hist, res, v, t_exp, f_exp, t_vel, u_vel, out_dir) -> li
     plt.close(fig)
     paths.append(p)
     if "u_probe_m_s" in hist:
+        su = float(res.get("velocity_time_offset_s", 0.0)) if isinstance(res, dict) else 0.0
         fig, ax = plt.subplots(figsize=(9, 4))
-        ax.plot(t + shift, hist["u_probe_m_s"], color="C0", lw=1, label="SPH (Shepard)")
+        ax.plot(t + su, hist["u_probe_m_s"], color="C0", lw=1, label="SPH (Shepard)")
         ax.plot(t_vel, u_vel, "k.", ms=3, label="Yeh & Petroff (measured)")
-        ax.set_xlabel(f"time on the measured axis (s) = t + {shift:.3f} s")
+        ax.set_xlabel(f"time on the measured velocity record's axis (s) = t + {su:.3f} s")
         ax.set_ylabel("u at (0.814, 0, 0.026) m (m/s)")
         ax.set_title("velocity probe (Fig 10)")
         ax.legend(fontsize=8)

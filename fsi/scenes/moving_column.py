@@ -56,6 +56,13 @@ COEFFICIENTS = {"hollow-cylinder": (1.2, 2.0), "square": (1.6, 2.186), "diamond"
 
 _fluid = common.fluid_params(dp=0.015, t_end=1.0, field_interval=0.05, dim=3)
 _fluid = columns.replace_param(_fluid, "dim", choices=(3,), help="space dimension (3D only)")
+# the wake behind the column opens a free surface down to the floor at 1.4 m/s: the few
+# particles that splash into it expand (continuity, eq 9) below 0.5 rho0 at lambda = 1.1
+# (measured: 0.45 at 0.88 s), which is not a blow-up; the guard keeps watching at 0.3
+_fluid = columns.replace_param(
+    _fluid, "density_min", default=0.3,
+    help="guard: smallest allowed rho/rho0 (0.3 here: splashes into the wake expand)",
+)  # fmt: skip
 _solid = columns.solid_params(
     section="hollow-cylinder", element_size=0.03,
     symmetry_help="half tank behind a symmetry plane on the centre line: auto (rigid "
@@ -343,7 +350,7 @@ def plot_forces(hist, res, v, c_d, c_m, width, area, out_dir) -> list:
     ax.set_ylabel("resistance -F_x on the column (N)")
     err = res.get("force_vs_morison_eta_relative_error", math.nan) if res else math.nan
     ax.set_title(
-        f"moving-column ({v['section']}, dp = {v['dp']:g} m, lambda = {v['h_factor']:g}): "
+        f"moving-column ({v['section']}, dp = {v['dp']:g} m, lambda = {v['h_factor']:g})\n"
         f"constant-speed mean vs Morison with eta {100 * err:+.1f} %"
     )
     ax.legend(fontsize=8, loc="upper left")
