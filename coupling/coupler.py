@@ -48,11 +48,14 @@ import numpy as np
 
 from coupling.contact import ContactSettings, PenaltyContact, check_initial_overlap
 from coupling.protocols import Probe, SurfaceTopology
+from coupling.surface_ghosts import SurfaceGhosts
 
-__all__ = ["POLICIES", "CouplerSettings", "run_staggered"]
+__all__ = ["GHOST_VELOCITIES", "POLICIES", "CouplerSettings", "run_staggered"]
 
 #: time-step policies of :class:`CouplerSettings`
 POLICIES = ("global", "subcycle")
+#: surface velocities of the images (:attr:`CouplerSettings.ghost_velocity`)
+GHOST_VELOCITIES = ("solid", "zero")
 
 FLUID_KIND = 0  # fluid_sph.state.FLUID (not imported: the coupler does not need the fluid)
 
@@ -92,6 +95,21 @@ class CouplerSettings:
         overlap_tolerance: allowed shortfall of a particle's initial gap below the contact
             thickness, m, >= 0; None: 1e-3 thickness. A scene that starts its first layer
             pre-compressed by the static penetration of the penalty springs allows that much.
+        surface_ghosts: complete the fluid's kernel support at the wetted surface with
+            mirror images of the particles within one support of it
+            (:mod:`coupling.surface_ghosts`; the fluid needs ``set_ghost_provider``). The
+            force of the fluid on the images is added to the contact reaction on the
+            surface nodes. False (default): the penalty springs alone, as the paper.
+        ghost_velocity: the surface velocity u of the images (no penetration relative to
+            it): "solid" (default) the solid's mean surface velocity over its last span
+            (displacement / time; with policy "global" its half-step velocity), for bodies
+            whose motion matters to the fluid (prescribed motion, rigid-body drift); "zero"
+            images of a surface at rest, for a structure whose surface moves little (an
+            elastic plate or column: its motion still reaches the fluid through the images'
+            positions and the springs). With policy "subcycle" "solid" lags the fluid's
+            velocity by about one fluid step, which makes plate modes near omega dt ~ 1 grow
+            through the images' continuity term (measured on the hydrostatic plate: its
+            1.4 kHz mode, ~40 1/s); "zero" has no such lag.
     """
 
     contact: ContactSettings
@@ -100,6 +118,8 @@ class CouplerSettings:
     max_substeps: int = 100_000
     check_overlap: bool = True
     overlap_tolerance: float | None = None
+    surface_ghosts: bool = False
+    ghost_velocity: str = "solid"
 
     def __post_init__(self):
         if not isinstance(self.contact, ContactSettings):
@@ -140,6 +160,16 @@ class CouplerSettings:
                     "[0, inf) m (None: 1e-3 contact thickness)"
                 )
             object.__setattr__(self, "overlap_tolerance", float(tol))
+        if not isinstance(self.surface_ghosts, bool | np.bool_):
+            raise ValueError(
+                f"CouplerSettings.surface_ghosts = {self.surface_ghosts!r} must be True or False"
+            )
+        object.__setattr__(self, "surface_ghosts", bool(self.surface_ghosts))
+        if self.ghost_velocity not in GHOST_VELOCITIES:
+            raise ValueError(
+                f"CouplerSettings.ghost_velocity = {self.ghost_velocity!r} is not one of "
+                f"{GHOST_VELOCITIES} (solid: the solid's surface velocity; zero: at rest)"
+            )
 
     @classmethod
     def from_spacing(
@@ -152,6 +182,8 @@ class CouplerSettings:
         max_substeps: int = 100_000,
         check_overlap: bool = True,
         overlap_tolerance: float | None = None,
+        surface_ghosts: bool = False,
+        ghost_velocity: str = "solid",
         **contact_kwargs,
     ) -> CouplerSettings:
         """Settings for particles of spacing dp (m): thickness dp / 2 unless given.
@@ -171,6 +203,8 @@ class CouplerSettings:
             max_substeps=max_substeps,
             check_overlap=check_overlap,
             overlap_tolerance=overlap_tolerance,
+            surface_ghosts=surface_ghosts,
+            ghost_velocity=ghost_velocity,
         )
 
 
@@ -293,6 +327,39 @@ def run_staggered(
         tol = settings.overlap_tolerance
         check_initial_overlap(state.x, x_nodes, topo, cs.thickness, fluid=fl, tolerance=tol)
 
+    ghosts = None
+    if settings.surface_ghosts:
+        if not hasattr(fluid, "set_ghost_provider"):
+            raise ValueError(
+                "CouplerSettings.surface_ghosts needs a fluid with set_ghost_provider() "
+                f"(fluid_sph.solver.FluidSolver); {type(fluid).__name__} has none"
+            )
+        dim = int(fluid.cfg.dim)
+        ghosts = SurfaceGhosts(topo, fluid.cfg.support, np.asarray(fluid.cfg.gvec)[:dim], cs)
+        fluid.set_ghost_provider(ghosts)
+
+    def with_ghosts(res):
+        """res with the images' load added to its node forces."""
+        gnf = ghosts.node_forces(fluid.ghost_forces)
+        return dataclasses.replace(res, node_forces=res.node_forces + gnf)
+
+    # the images' surface velocity: the solid's mean velocity over its last span (its
+    # displacement over that span), see the module docstring
+    gv = {"x": None, "t": 0.0}
+
+    zero_u = settings.ghost_velocity == "zero"
+
+    def ghost_velocity(x_solid, v_nodes):
+        if zero_u:
+            return None
+        t_s = fluid.time - lag  # the solid's clock
+        u = v_nodes
+        if gv["x"] is not None and t_s > gv["t"]:
+            u = (x_solid - gv["x"]) / (t_s - gv["t"])
+        gv["x"] = x_solid
+        gv["t"] = t_s
+        return u
+
     timings = {"fluid": 0.0, "contact": 0.0, "solid": 0.0, "observer": 0.0}
     limits = {"fluid": 0, "solid": 0, "contact": 0}
     info = {
@@ -312,14 +379,24 @@ def run_staggered(
             return
         t0 = _time.perf_counter()
         probe = Probe(
-            fluid.time, step, fluid=fluid, solid=solid, contact_force=res.total_force.copy(),
+            fluid.time,
+            step,
+            fluid=fluid,
+            solid=solid,
+            contact_force=res.total_force.copy(),
             contact=res,
         )
         observer(probe)
         timings["observer"] += _time.perf_counter() - t0
 
     if observer is not None:
+        if ghosts is not None:  # the images' load at the start needs the rates
+            ghosts.set_surface(x_nodes, None if zero_u else solid.surface_state()[1])
+            fluid.compute_rates()
+            state = fluid.state
         res0 = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+        if ghosts is not None:
+            res0 = with_ghosts(res0)
         notify(res0, 0)
 
     eps = 1e-12 * max(1.0, t_end)
@@ -327,14 +404,21 @@ def run_staggered(
     lag = 0.0  # how far the solid's clock is behind the fluid's, s (subcycle: dt / 2)
     step = 0
     while fluid.time < t_end - eps:
-        # 1. fluid rates at level k (the fluid may reorder its particles)
         t0 = _time.perf_counter()
+        if ghosts is not None:  # 2. first: the images need the surface at level k
+            x_nodes, v_nodes = solid.surface_state()
+            u_ghost = ghost_velocity(x_nodes, v_nodes)
+            if lag > 0.0:
+                x_nodes = x_nodes + lag * v_nodes
+            ghosts.set_surface(x_nodes, u_ghost)
+        # 1. fluid rates at level k (the fluid may reorder its particles)
         fluid.compute_rates()
         t1 = _time.perf_counter()
-        # 2. the wetted surface at level k (subcycle: predicted over the solid's lag)
-        x_nodes, v_nodes = solid.surface_state()
-        if lag > 0.0:
-            x_nodes = x_nodes + lag * v_nodes
+        if ghosts is None:
+            # 2. the wetted surface at level k (subcycle: predicted over the solid's lag)
+            x_nodes, v_nodes = solid.surface_state()
+            if lag > 0.0:
+                x_nodes = x_nodes + lag * v_nodes
         # 3. the step
         dt_f = float(fluid.stable_dt())
         dt_s = float(solid.stable_dt())
@@ -370,6 +454,8 @@ def run_staggered(
         # 4. contact forces: particles x^k against the surface at level k
         state = fluid.state
         res = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+        if ghosts is not None:
+            res = with_ghosts(res)
         t2 = _time.perf_counter()
         # 5.-6. the forces both ways
         fluid.add_forces(res.particle_forces)

@@ -17,6 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: kind of the extra halo particles a ghost provider gives the fluid (FluidSolver.
+#: set_ghost_provider): a fixed dynamic boundary particle (state.WALL) for the rates
+GHOST_KIND = 1
+
 
 @dataclass(frozen=True)
 class SymmetryPlane:

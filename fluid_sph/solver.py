@@ -159,6 +159,10 @@ class FluidSolver:
         self._v_pred = np.zeros_like(state.x)
         self._rates_ready = False
         self._ext_power = 0.0
+        self._ghost_provider = None  # set_ghost_provider: extra halo particles per evaluation
+        self._ghost_power = 0.0
+        #: (G, dim) force of the fluid on the provider's images of the last evaluation, N
+        self.ghost_forces = np.zeros((0, config.dim))
         self.external_work = 0.0  # J, work of moving walls and added forces on the fluid
         self.energy_error_estimate = 0.0  # J, accumulated dt^2/2 sum m|a|^2
         fl0 = state.kind == FLUID
@@ -235,29 +239,49 @@ class FluidSolver:
         integrator.predict_velocity(s.v, s.acc, s.kind, self._dt_prev, self._v_pred)
         self.update_eos()
         n = s.n
+        ghosts = self._ghosts(s) if self._ghost_provider is not None else None
+        if ghosts is not None:
+            # the provider's images (walls, active: the kernel returns the force of the fluid
+            # on each) then the symmetry images of particles and provider images alike
+            ng = ghosts.n
+            gkind = np.int8(boundaries.GHOST_KIND)
+            xl = np.concatenate([s.x, ghosts.x])
+            vl = np.concatenate([self._v_pred, ghosts.v])
+            m_t = np.concatenate([s.m, ghosts.m])
+            rho_t = np.concatenate([s.rho, ghosts.rho])
+            p_t = np.concatenate([s.p, ghosts.p])
+            c_t = np.concatenate([s.c, ghosts.c])
+            kind_t = np.concatenate([s.kind, np.full(ng, gkind)])
+        else:
+            ng = 0
+            if self._ghost_provider is not None:
+                self.ghost_forces = np.zeros((0, cfg.dim))
+            xl, vl = s.x, self._v_pred
+            m_t, rho_t, p_t, c_t, kind_t = s.m, s.rho, s.p, s.c, s.kind
+        n_own = n + ng  # entries whose rates are written
         if cfg.symmetry:
-            src, xg, vg = boundaries.mirror_ghosts(s.x, self._v_pred, cfg.symmetry, cfg.support)
+            src, xg, vg = boundaries.mirror_ghosts(xl, vl, cfg.symmetry, cfg.support)
         else:
             src = np.zeros(0, dtype=np.int64)
         if src.size:
-            x = np.concatenate([s.x, xg])
-            v = np.concatenate([self._v_pred, vg])
-            idx = np.concatenate([np.arange(n), src])
+            x = np.concatenate([xl, xg])
+            v = np.concatenate([vl, vg])
+            idx = np.concatenate([np.arange(n_own), src])
         else:
-            x, v, idx = s.x, self._v_pred, None
+            x, v, idx = xl, vl, None
         grid = neighbours.make_grid(x, cfg.support, cfg.reach)
         keys = np.empty(x.shape[0], dtype=np.int64)
         neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
         order, start = neighbours.counting_sort(keys, grid.n_cells)
         src_idx = order if idx is None else idx[order]
-        active = order < n
+        active = order < n_own
         xs = np.ascontiguousarray(x[order])
         vs = np.ascontiguousarray(v[order])
-        ms = s.m[src_idx]
-        rhos = s.rho[src_idx]
-        pr2s = s.p[src_idx] / (rhos * rhos)
-        cs = s.c[src_idx]
-        kinds = s.kind[src_idx]
+        ms = m_t[src_idx]
+        rhos = rho_t[src_idx]
+        pr2s = p_t[src_idx] / (rhos * rhos)
+        cs = c_t[src_idx]
+        kinds = kind_t[src_idx]
         t1 = _time.perf_counter()
         acc = np.empty_like(xs)
         drho = np.empty(xs.shape[0])
@@ -268,16 +292,53 @@ class FluidSolver:
             cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0,
             self.c_ref, acc, drho, de,
         )  # fmt: skip
-        loc = order[active]
-        s.acc[loc] = acc[active]
-        s.drho[loc] = drho[active]
-        s.de[loc] = de[active]
+        if ghosts is None:
+            loc = order[active]
+            s.acc[loc] = acc[active]
+            s.drho[loc] = drho[active]
+            s.de[loc] = de[active]
+        else:
+            own = order < n
+            loc = order[own]
+            s.acc[loc] = acc[own]
+            s.drho[loc] = drho[own]
+            s.de[loc] = de[own]
+            gsel = active & ~own
+            fg = np.zeros((ng, cfg.dim))
+            fg[order[gsel] - n] = acc[gsel] * ms[gsel, None]
+            self.ghost_forces = fg
+            # work of the images on the fluid, booked with the surface's velocity
+            self._ghost_power = -float(np.sum(fg * ghosts.surface_velocity))
         t2 = _time.perf_counter()
         self.timings["search"] += t1 - t0
         self.timings["rates"] += t2 - t1
         self.rate_evaluations += 1
-        self._ext_power = 0.0
+        self._ext_power = self._ghost_power if ghosts is not None else 0.0
         self._rates_ready = True
+
+    def set_ghost_provider(self, provider: Callable | None) -> None:
+        """Extra halo particles for every rates evaluation from now on (None: none).
+
+        ``provider(x, v, rho, p, c, m, fluid)`` is called in :meth:`compute_rates` after the
+        neighbour sort and the EOS, with the local particles' positions (N, dim) in m,
+        velocities (the rates' velocity) in m/s, density kg/m^3, pressure Pa, sound speed
+        m/s, mass kg and the (N,) bool fluid mask; it returns an object with ``n`` and the
+        arrays ``x``, ``v`` (G, dim), ``rho``, ``p``, ``c``, ``m`` (G,) and
+        ``surface_velocity`` (G, dim), e.g. :class:`coupling.surface_ghosts.GhostBatch`.
+        The images enter the sums as dynamic boundary particles (kind
+        ``boundaries.GHOST_KIND``: no density diffusion with them, not integrated), get
+        symmetry-plane images like the particles, and after the evaluation
+        ``ghost_forces`` (G, dim) holds the force of the fluid on each image, N (N/m in
+        2D), in the provider's order; their work on the fluid, booked with
+        ``surface_velocity``, counts as external work. Without a provider (the default)
+        nothing changes.
+        """
+        self._ghost_provider = provider
+        self.ghost_forces = np.zeros((0, self.cfg.dim))
+
+    def _ghosts(self, s):
+        g = self._ghost_provider(s.x, self._v_pred, s.rho, s.p, s.c, s.m, s.kind == FLUID)
+        return g if g is not None and g.n > 0 else None
 
     @property
     def velocity_k(self) -> np.ndarray:

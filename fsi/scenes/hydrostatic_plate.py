@@ -3,9 +3,11 @@
 Section 4.1 of the seed paper (Fig. 3, Table 2): water 1 m wide and 2 m deep on a plate 1 m
 long and 0.05 m thick (E = 67.5 GPa, nu = 0.34, rho = 2700 kg/m^3) clamped at both ends. The
 fluid's sides are symmetry planes (x = 0 and x = L; in 3D also y = 0 and y = width); its only
-support is the plate, through the penalty node-to-surface contact (no wall particles under
-it): the first particle layer starts one contact thickness (dp / 2 by default) above the
-plate's top face, at hydrostatic rest (less the preload, below).
+support is the plate (no wall particles under it), through the penalty node-to-surface
+contact and, by default, the pressure of the fluid's mirror images across the plate's top
+face (``surface_ghosts``, below): the first particle layer starts one contact thickness
+(dp / 2 by default) above the plate's top face, at hydrostatic rest (less the preload,
+below, without the images).
 
 Geometry: 2D plane strain (x along the plate, y up; every force per metre of width) or a 3D
 slice (``dim=3``: x along the plate, y across a slice of ``slice_width``, z up; the plate's
@@ -19,12 +21,13 @@ RigidFixed top face with the same segments and segment masses (no DOLFINx needed
 
 Gauges (history.csv):
     deflection_mid_m: vertical displacement of the plate at mid-span, mid-plane (0 if rigid).
-    p_center_Pa: pressure on the plate at its centre, measured by the contact: the downward
-        contact force on the surface nodes within ``p_window`` of the centre divided by their
-        tributary area (length in 2D), i.e. what the plate feels.
+    p_center_Pa: pressure on the plate at its centre, measured by the coupling: the downward
+        force (springs and mirror images) on the surface nodes within ``p_window`` of the
+        centre divided by their tributary area (length in 2D), i.e. what the plate feels.
     p_fluid_center_Pa: Shepard (kernel-weighted) pressure of the fluid particles at the
         plate's top face, mid-span (truncated kernel: it averages the lowest layers).
-    fz_contact_N: total downward contact force of the fluid on the plate, N (N/m in 2D).
+    fz_contact_N: total downward force of the fluid on the plate (springs and mirror
+        images), N (N/m in 2D).
     weight_N: the water's weight, sum of m g over the fluid particles, N (N/m in 2D).
     contacts: particles in contact; penetration_max_m: deepest penetration (eq 31);
     ke_J: fluid kinetic energy (J, J/m in 2D); vmax_m_s: largest particle speed.
@@ -38,17 +41,38 @@ What the defaults are and why (measured on this scene, 2D, dp = 0.02 m, C auto =
 
 * ``policy=subcycle``: the aluminium's stable step (1.8e-6 s) is 60 times below the fluid's
   (1.1e-4 s); the global step of eq 35 would cost 60 times more rate evaluations.
-* ``preload=true``: with the first layer exactly one contact thickness above the plate, the
-  springs carry nothing at t = 0; the column drops by the static penetration (0.38 mm) and
-  an acoustic pulse (+35 % of the weight on the plate) runs up and down the column for the
-  whole run (a round trip 4H / c ~ 0.15 s, ~18 % decay per trip). Lowering the water by
-  that penetration (computed from eq 33 with the coupler's first step as dt_c) starts the
-  springs at the weight; the pulse goes away.
-* ``alpha=2`` (Monaghan): on the frictionless contact the second particle layer is unstable
-  (it sinks between first-layer particles, which slide apart; growth ~100 1/s with alpha =
-  0.02, whatever C, lambda or kernel) and the bottom of the column turns disordered after
-  0.1-0.3 s. The artificial viscosity slows it: onset ~0.7-1 s with alpha = 1, beyond 1.3 s
-  with alpha = 2. It vanishes at rest, so the settled state is unchanged.
+* ``surface_ghosts=true`` (coupling.surface_ghosts): the particles next to the plate have no
+  neighbours below them (no wall particles, only the penalty springs), so their kernel sums
+  are truncated and the pressure term P_i / rho_i^2 sum_j m_j grad W_ij of the first layer
+  is unbalanced: each first-layer particle is pushed onto the frictionless contact and away
+  from its neighbours by about the full pressure over one spacing. With the fluid's default
+  alpha (0.02) the second layer then sinks between first-layer particles, which slide
+  apart (growth ~100 1/s, whatever C, lambda or kernel): the bottom of the column is
+  disordered after 0.1-0.3 s, the contact force swings by 35 % of the weight and the
+  deflection by 76 % (1.5 s run). Monaghan alpha = 2 only delayed it (beyond 1.3 s).
+  Mirror images of the particles across the plate's top face (positions, free-slip
+  velocities, pressures extrapolated hydrostatically) complete those sums for every rates
+  evaluation; the force of the fluid on the images goes to the plate's nodes with the
+  springs' (action = reaction), so the plate carries the same weight. At alpha = 0.02 the
+  first layer then stays at its height and the column at rest (3 s, 2D: deflection
+  +0.9 %, its spread over the last second 4 % of it, contact force spread 0.09 % of the
+  weight). Measured alternatives: alpha = 2 without images (above); images whose velocity
+  copies the particle's (no continuity with the wall) let the rigid-plate column drift
+  (vmax 2e-4 -> 1.7e-2 m/s in 0.15 s).
+* ``ghost_velocity=zero``: the images are those of a surface at rest. With the plate's
+  velocity (``solid``) the sub-cycled plate lags the fluid by about one fluid step, and
+  through the images' continuity term that lag feeds the plate's 1.4 kHz mode (growth
+  ~40 1/s, 0.15 s runs); the plate's motion (tenths of a mm/s here) still reaches the
+  fluid through the images' positions and the springs.
+* ``preload=true`` applies only with ``surface_ghosts=false``: with the penalty springs
+  alone the first layer, exactly one contact thickness above the plate, carries nothing at
+  t = 0; the column drops by the static penetration (0.38 mm) and an acoustic pulse (+35 %
+  of the weight on the plate) runs up and down the column for the whole run (a round trip
+  4H / c ~ 0.15 s, ~18 % decay per trip). Lowering the water by that penetration (computed
+  from eq 33 with the coupler's first step as dt_c) starts the springs at the weight; the
+  pulse goes away. With the images the column rests on their pressure from the start
+  (the springs carry nothing at rest), so nothing is lowered.
+* Monaghan ``alpha`` is the fluid's default, 0.02 (it was 2 here before the images).
 * ``solid_damping=0`` (as the paper): the plate settles by radiating into the water.
 * The model's water weighs 0.83 % less than rho0 g H: the Gruneisen EOS has a 33.8 kPa
   background pressure, so P = 0 at the free surface means rho < rho0 (C = 44 m/s); the
@@ -72,22 +96,7 @@ from ..params import Param, ParameterError
 from ..scene import Gauge, Reference, Scene
 from . import common
 
-#: Monaghan alpha of this scene (the common default is 0.02): see the module docstring
-ALPHA = 2.0
-
-
-def _fluid_params() -> list[Param]:
-    out = []
-    for p in common.fluid_params(dp=0.02, t_end=1.0, field_interval=0.1):
-        if p.name == "alpha":
-            p = dataclasses.replace(
-                p, default=ALPHA, help=p.help + "; 2 here: slows the bottom-layer instability"
-            )
-        out.append(p)
-    return out
-
-
-PARAMS = _fluid_params() + [
+PARAMS = common.fluid_params(dp=0.02, t_end=1.0, field_interval=0.1) + [
     Param("plate_length", 1.0, "m", "plate span L between the clamped ends (= water width)",
           low=0.0, low_open=True, high=100.0),
     Param("plate_thickness", 0.05, "m", "plate thickness t", low=0.0, low_open=True, high=10.0),
@@ -116,7 +125,15 @@ PARAMS = _fluid_params() + [
     Param("contact_thickness", 0.0, "m", "contact thickness (0 = dp / 2)", low=0.0, high=1.0),
     Param("preload", True, "-",
           "start the water lowered by the static penetration of the penalty springs "
-          "(false: first layer exactly one contact thickness above the plate)"),
+          "(false: first layer exactly one contact thickness above the plate); without "
+          "surface_ghosts only: with them the springs carry nothing at rest"),
+    Param("surface_ghosts", True, "-",
+          "mirror images of the fluid across the plate's top face complete the kernel "
+          "support there (coupling.surface_ghosts); false: the penalty springs alone"),
+    Param("ghost_velocity", "zero", "-",
+          "surface velocity of the mirror images: zero (a surface at rest) or solid (the "
+          "plate's; with policy subcycle its lag makes the 1.4 kHz plate mode grow)",
+          choices=("zero", "solid")),
     Param("policy", "subcycle", "-",
           "time step: global (one dt, eq 35) or subcycle (solid sub-steps per fluid step)",
           choices=("global", "subcycle")),
@@ -278,11 +295,13 @@ def build(values: dict) -> Scene:
     dom_hi[-1] = hi[-1] + H
     cfg = common.fluid_config(v, eos, dom_lo, dom_hi, symmetry=planes)
     fluid = FluidSolver(cfg, state)
+    ghosts = bool(v["surface_ghosts"])
     coupling = CouplerSettings.from_spacing(
-        dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"]
-    )
+        dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"], surface_ghosts=ghosts,
+        ghost_velocity=v["ghost_velocity"],
+    )  # fmt: skip
     preload = 0.0
-    if v["preload"]:
+    if v["preload"] and not ghosts:
         dt_c = _first_step_dt(fluid, solid, v["policy"], v["dt_scale"])
         coupling = dataclasses.replace(coupling, dt_c=dt_c)
         preload = _static_penetration(state, topo, x_surf, coupling, g)
@@ -383,18 +402,33 @@ def build(values: dict) -> Scene:
         f"contact thickness {th:g} m, SLSFAC {v['slsfac']:g}, policy {v['policy']}; "
         f"dt_c of eq 33 = the first coupled step's dt"
         + (f" = {coupling.dt_c:.4g} s (predicted by the scene for the preload)" if preload else ""),
-        f"preload: water lowered by {preload:.4g} m, the static penetration of the first "
-        "layer's penalty springs under the water's weight (no start-up drop)"
-        if preload
-        else "no preload: the first layer starts at the contact thickness, unsupported; its "
-        "drop to the static penetration launches an acoustic pulse in the column",
-        f"Monaghan alpha = {v['alpha']:g} (vanishes at rest; >= 1 slows the instability of the "
-        "second particle layer on the frictionless contact, see the module docstring)",
+        (
+            f"surface ghosts: mirror images of the particles within {fluid.cfg.support:.4g} m "
+            "(one kernel support) of the plate's top face complete their kernel sums; their "
+            "pressure load goes to the plate with the springs' (coupling.surface_ghosts); "
+            f"image surface velocity: {v['ghost_velocity']}; the springs carry nothing at "
+            "rest, so there is no preload"
+        )
+        if ghosts
+        else (
+            f"preload: water lowered by {preload:.4g} m, the static penetration of the first "
+            "layer's penalty springs under the water's weight (no start-up drop)"
+            if preload
+            else "no preload: the first layer starts at the contact thickness, unsupported; "
+            "its drop to the static penetration launches an acoustic pulse in the column"
+        ),
+        f"Monaghan alpha = {v['alpha']:g}"
+        + (
+            ""
+            if ghosts
+            else " (without surface ghosts the second particle layer on the frictionless "
+            "contact is unstable; alpha >= 1 slows it, see the module docstring)"
+        ),
         f"fluid: {int(fl_mask.sum())} particles, first layer at y = {lo[-1] + 0.5 * dp:.4g} m "
         f"(plate top at {t:g} m); weight {weight:.6g} N{'/m' if dim == 2 else ''} vs "
         f"rho0 g H L = {p_ref * area_plate:.6g} (EOS background pressure "
         f"{common.background_pressure(v):.4g} Pa: the column starts at P = 0 on top)",
-        "p_center_Pa = downward contact force on the surface nodes with |x - L/2| <= "
+        "p_center_Pa = downward force (springs + images) on the surface nodes with |x - L/2| <= "
         f"{v['p_window']:g} m over their tributary area ({window_area:.4g} "
         f"m{'^2' if dim == 3 else ''}); p_fluid_center_Pa = Shepard pressure at the top face",
         f"plate theory w_mid = {w_ref:.4e} m (with Timoshenko shear {w_shear:.4e} m; with the "
