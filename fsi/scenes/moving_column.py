@@ -54,15 +54,14 @@ from .dam_break_column import common_snapshot_times
 #: Tables 8-9 (C_D, C_M)
 COEFFICIENTS = {"hollow-cylinder": (1.2, 2.0), "square": (1.6, 2.186), "diamond": (1.5, 2.194)}
 
-_fluid = common.fluid_params(dp=0.015, t_end=1.0, field_interval=0.05, dim=3)
+_fluid = common.fluid_params(dp=0.015, t_end=0.75, field_interval=0.05, dim=3)
 _fluid = columns.replace_param(_fluid, "dim", choices=(3,), help="space dimension (3D only)")
-# the wake behind the column opens a free surface down to the floor at 1.4 m/s: the few
-# particles that splash into it expand (continuity, eq 9) below 0.5 rho0 at lambda = 1.1
-# (measured: 0.45 at 0.88 s), which is not a blow-up; the guard keeps watching at 0.3
-_fluid = columns.replace_param(
-    _fluid, "density_min", default=0.3,
-    help="guard: smallest allowed rho/rho0 (0.3 here: splashes into the wake expand)",
-)  # fmt: skip
+# t_end 0.75 s: 0.4 s (4.7 diameters) at constant speed. Later, at dp = 0.015 m, a particle
+# that follows the column's rear face near the floor expands without bound (measured: rho
+# 0.45 -> 0.25 rho0 within 0.001 s at 0.88 s, lambda 1.1; 0.78 s for the square): the
+# one-sided kernel sums at the contact surface pull it after the retreating face (the same
+# cause as the plate's disordered bottom layer, see coupling/surface_ghosts.py), and the
+# density guard stops the run there
 _solid = columns.solid_params(
     section="hollow-cylinder", element_size=0.03,
     symmetry_help="half tank behind a symmetry plane on the centre line: auto (rigid "
