@@ -46,6 +46,10 @@ def solid_params(*, section: str, element_size: float, symmetry_help: str) -> li
         Param("wall_layers", 2, "-", "layers of tank wall particles (paper: 2; 0 = fill the "
               "kernel support)", low=0, high=8),
         Param("symmetry", "auto", "-", symmetry_help, choices=("auto", "on", "off")),
+        Param("surface_ghosts", False, "-",
+              "mirror images of the fluid across the column's faces complete the kernel "
+              "support there (coupling.surface_ghosts); false: the penalty springs alone, as "
+              "the paper"),
         Param("slsfac", 0.1, "-", "SLSFAC, penalty scale factor of eq 33", low=0.0,
               low_open=True, high=100.0),
         Param("contact_thickness", 0.0, "m", "contact thickness (0 = dp / 2)", low=0.0,

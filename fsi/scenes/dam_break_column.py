@@ -220,8 +220,10 @@ def build(values: dict, solid=None) -> Scene:
     else:
         solid = columns.rigid_column(v, polygon, z0, z1)
     coupling = CouplerSettings.from_spacing(
-        dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"]
-    )
+        dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"],
+        surface_ghosts=bool(v["surface_ghosts"]),
+        ghost_velocity="zero",  # a fixed column (an elastic one moves by micrometres)
+    )  # fmt: skip
     scale = 2.0 if half else 1.0
     elastic = v["solid"] == "elastic"
 

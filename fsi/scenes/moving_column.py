@@ -85,6 +85,8 @@ PARAMS = _fluid + _solid + [
           low=0.0, high=100.0),
     Param("inertia_coefficient", 0.0, "-",
           "C_M of eq 39 (0 = Table 8-9 value of the section)", low=0.0, high=100.0),
+    Param("phase_end", 0.0, "s", "end of the window of the constant-speed means (0 = t_end)",
+          low=0.0, high=100.0),
     Param("eta_smoothing", 0.02, "s", "moving-average window of eta in the Morison force",
           low=0.0, high=10.0),
     Param("force_cutoff_hz", 20.0, "Hz", "cutoff of the zero-phase Butterworth force filter",
@@ -211,8 +213,10 @@ def build(values: dict, solid=None) -> Scene:
     else:
         solid = columns.rigid_column(v, polygon, z0, z1, velocity=vel)
     coupling = CouplerSettings.from_spacing(
-        dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"]
-    )
+        dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"],
+        surface_ghosts=bool(v["surface_ghosts"]),
+        ghost_velocity="solid",  # the images move with the driven column
+    )  # fmt: skip
     scale = 2.0 if half else 1.0
     c_d = v["drag_coefficient"] or COEFFICIENTS[v["section"]][0]
     c_m = v["inertia_coefficient"] or COEFFICIENTS[v["section"]][1]
@@ -303,8 +307,9 @@ def analyse(hist: dict, v: dict, c_d, c_m, width, area) -> dict:
         return {"error": "too few samples"}
     ff = forces.lowpass(t, fx, v["force_cutoff_hz"], "butterworth")
     m_eta, m_0 = _morison(hist, v, c_d, c_m, width, area)
-    phase = t >= v["ramp_end"]
-    out: dict = {"constant_speed_phase_s": [v["ramp_end"], float(t[-1])]}
+    end = v["phase_end"] or v["t_end"]
+    phase = (t >= v["ramp_end"]) & (t <= end + 1e-12)
+    out: dict = {"constant_speed_phase_s": [v["ramp_end"], float(min(t[-1], end))]}
     if phase.sum() >= 2:
         f_mean = float(np.mean(fx[phase]))
         me, m0 = float(np.mean(m_eta[phase])), float(np.mean(m_0[phase]))
