@@ -490,12 +490,20 @@ def assign_folders(plan: SweepPlan, out: pathlib.Path) -> tuple[list[pathlib.Pat
 
 
 def error_columns(summary: dict) -> list[str]:
-    """Numeric keys of ``summary["results"]`` whose name contains ``error`` or ``rms``."""
+    """Numeric keys of ``summary["results"]`` whose name contains ``error`` or ``rms``.
+
+    A scene names its main figure of merit in ``results["primary_error_metric"]``; that
+    column comes first (the advisor's default metric).
+    """
     res = summary.get("results") or {}
     out = []
     for k, v in res.items():
         if ("error" in k or "rms" in k) and _as_float(v) is not None:
             out.append(k)
+    primary = res.get("primary_error_metric")
+    if isinstance(primary, str) and primary in out:
+        out.remove(primary)
+        out.insert(0, primary)
     return out
 
 

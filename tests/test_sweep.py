@@ -418,3 +418,14 @@ def test_killed_sweep_resumes_and_records_failed_runs(tmp_path):
     assert "cheapest within 10%: run_000" in q.stdout or "closest: run_000" in q.stdout
     md = (out / "sweep.md").read_text()
     assert "density ratio" in md and "1 completed, 1 stopped by a guard, 1 failed" in md
+
+
+def test_scene_named_primary_error_comes_first():
+    """The advisor's default metric is the scene's figure of merit, not the first key."""
+    from fsi.sweep import error_columns
+
+    s = {"results": {"energy_error_estimate_J": 1.0, "front_rms_m": 0.1,
+                     "primary_error_metric": "front_rms_m", "label": "x"}}  # fmt: skip
+    assert error_columns(s) == ["front_rms_m", "energy_error_estimate_J"]
+    s["results"]["primary_error_metric"] = "missing"
+    assert error_columns(s) == ["energy_error_estimate_J", "front_rms_m"]

@@ -132,6 +132,7 @@ def build(values: dict) -> Scene:
             "eos_background_pressure_Pa": common.background_pressure(v),
             "energy_error_estimate_J": scene.fluid.energy_error_estimate,
         }
+        out["primary_error_metric"] = "energy_drift_relative_to_released"
         if square:
             # first arrival of the front at each measured time (front is monotone-ish)
             tt = t * scale_t
@@ -145,6 +146,7 @@ def build(values: dict) -> Scene:
                 out["simulated_Z"] = z_sim.tolist()
                 out["martin_moyce_mean_abs_rel_error"] = float(np.mean(np.abs(rel)))
                 out["martin_moyce_max_abs_rel_error"] = float(np.max(np.abs(rel)))
+                out["primary_error_metric"] = "martin_moyce_mean_abs_rel_error"
         return out
 
     refs = [

@@ -367,7 +367,11 @@ def analyse(hist: dict, v: dict, t_exp, f_exp, t_vel, u_vel) -> dict:
     rms_r = forces.region_rms(t + shift, fx, t_exp, f_exp)
     out["rms_error_N"] = rms_f
     out["rms_error_raw_N"] = rms_r
-    out["rms_error_I_II_III_N"] = rms_f["I+II+III"]
+    # flat copies, one per region of Table 5 (a sweep tabulates them and their ER/ER_ref)
+    for name, key in (("I+II+III", "I_II_III"), ("I", "I"), ("II", "II"), ("III", "III"),
+                      ("I+II", "I_II")):  # fmt: skip
+        out[f"rms_error_{key}_N"] = rms_f[name]
+    out["primary_error_metric"] = "rms_error_I_II_III_N"
     u = hist.get("u_probe_m_s")
     if u is not None:
         # the measured velocity record has its own time origin (digitised from another figure:

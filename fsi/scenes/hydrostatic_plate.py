@@ -393,6 +393,9 @@ def build(values: dict) -> Scene:
             "weight_over_rho0_g_H_area": weight / (p_ref * area_plate),
             "vmax_late_m_s": float(np.max(hist["vmax_m_s"][late])),
             "penetration_late_m": mean("penetration_max_m"),
+            "primary_error_metric": "deflection_relative_error"
+            if elastic
+            else "p_center_relative_error",
         }
         return out
 

@@ -327,6 +327,7 @@ def analyse(hist: dict, v: dict, c_d, c_m, width, area) -> dict:
         k = int(np.nanargmax(eta))
         out.update(eta_peak_m=float(eta[k]), eta_peak_time_s=float(t[k]))
     out.update(drag_coefficient=c_d, inertia_coefficient=c_m, width_D_m=width, area_A_m2=area)
+    out["primary_error_metric"] = "force_vs_morison_eta_relative_error"
     return out
 
 
