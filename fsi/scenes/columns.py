@@ -139,6 +139,44 @@ def tank_walls(lo, hi, dp: float, layers: int, half: bool) -> np.ndarray:
     return boundaries.box_walls(lo, hi, dp, layers, open_sides=open_sides)
 
 
+def tank_fluid(v: dict, tank_lo, tank_hi, blocks, polygon, thickness: float, half: bool,
+               plane_y: float, expected_speed: float):  # fmt: skip
+    """The water of a column scene: lattice blocks at hydrostatic rest in a walled tank.
+
+    Args:
+        v: the scene's parameter values. tank_lo, tank_hi: (3,) the tank's inside, m (its
+            y- side is the symmetry plane when ``half``). blocks: [(lo, hi)] water blocks, m.
+        polygon: (k, 2) the column's outline; particles closer than ``thickness`` (the
+            contact thickness, m) to it, or inside it, are left out.
+        half: a symmetry plane y = ``plane_y`` (m) replaces the tank's y- half.
+        expected_speed: the largest flow speed expected, m/s (sets the auto sound speed).
+
+    Returns:
+        (FluidSolver, wall layers, sound speed C in m/s).
+    """
+    from fluid_sph import boundaries, setup
+    from fluid_sph.solver import FluidSolver
+
+    from . import common
+
+    dp, g = v["dp"], v["gravity"]
+    fx = np.concatenate([setup.block(lo, hi, dp) for lo, hi in blocks])
+    keep = outside_distance(fx[:, :2], polygon) >= thickness * (1.0 - 1e-6)
+    fx = np.ascontiguousarray(fx[keep])
+    layers = layers_for(v)
+    wx = tank_walls(tank_lo, tank_hi, dp, layers, half)
+    c = common.sound_speed(v, expected_speed)
+    eos = common.eos_params(v, c)
+    state = setup.at_rest(fx, wx, 1, dp, eos, g, common.initial_energy(v), blocks)
+    margin = (layers + 2) * dp
+    dom_lo = np.asarray(tank_lo, dtype=float) - margin
+    dom_hi = np.asarray(tank_hi, dtype=float) + margin
+    dom_hi[-1] = tank_hi[-1] + max(0.5, 10 * dp)  # splashes above the walls
+    planes = [boundaries.SymmetryPlane(1, plane_y, 1)] if half else []
+    cfg = common.fluid_config(v, eos, dom_lo, dom_hi, symmetry=planes)
+    return FluidSolver(cfg, state), layers, c
+
+
 def layers_for(v: dict) -> int:
     from fluid_sph.solver import wall_layers
 

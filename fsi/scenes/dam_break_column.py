@@ -47,8 +47,6 @@ import pathlib
 import numpy as np
 
 from coupling.coupler import CouplerSettings
-from fluid_sph import boundaries, setup
-from fluid_sph.solver import FluidSolver
 
 from .. import forces
 from ..params import Param, ParameterError
@@ -181,30 +179,16 @@ def build(values: dict, solid=None) -> Scene:
     tank_hi = np.array([L, 0.5 * W, H])
     water_hi = np.array([v["water_length"], 0.5 * W, v["water_height"]])
     blocks = [(tank_lo, water_hi)]
-    fx = [setup.block(tank_lo, water_hi, dp)]
     n_bed = max(1, round(v["bed_depth"] / dp)) if v["bed_depth"] > 0 else 0
     bed_model = n_bed * dp
     if n_bed:
-        bed_lo = np.array([v["water_length"], y_lo, 0.0])
-        bed_hi = np.array([L, 0.5 * W, bed_model])
-        blocks.append((bed_lo, bed_hi))
-        fx.append(setup.block(bed_lo, bed_hi, dp))
-    fx = np.concatenate(fx)
+        blocks.append((np.array([v["water_length"], y_lo, 0.0]), np.array([L, 0.5 * W, bed_model])))
     polygon = columns.outline(v, (cx, cy))
-    keep = columns.outside_distance(fx[:, :2], polygon) >= th * (1.0 - 1e-6)
-    fx = np.ascontiguousarray(fx[keep])
-    layers = columns.layers_for(v)
-    wx = columns.tank_walls(tank_lo, tank_hi, dp, layers, half)
-    c = common.sound_speed(v, 2.0 * math.sqrt(g * v["water_height"]))
-    eos = common.eos_params(v, c)
-    state = setup.at_rest(fx, wx, 1, dp, eos, g, common.initial_energy(v), blocks)
-    margin = (layers + 2) * dp
-    dom_lo = tank_lo - margin
-    dom_hi = tank_hi + margin
-    dom_hi[-1] = H + max(0.5, 10 * dp)
-    planes = [boundaries.SymmetryPlane(1, 0.0, 1)] if half else []
-    cfg = common.fluid_config(v, eos, dom_lo, dom_hi, symmetry=planes)
-    fluid = FluidSolver(cfg, state)
+    fluid, layers, c = columns.tank_fluid(
+        v, tank_lo, tank_hi, blocks, polygon, th, half, 0.0,
+        2.0 * math.sqrt(g * v["water_height"]),  # front speed ~ 2 sqrt(g H)
+    )  # fmt: skip
+    state = fluid.state
 
     # ---------------------------------------------------------------- solid
     z1 = v["column_height"]

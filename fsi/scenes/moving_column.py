@@ -42,8 +42,6 @@ import pathlib
 import numpy as np
 
 from coupling.coupler import CouplerSettings
-from fluid_sph import boundaries, setup
-from fluid_sph.solver import FluidSolver
 
 from .. import forces
 from ..params import Param, ParameterError
@@ -181,22 +179,12 @@ def build(values: dict, solid=None) -> Scene:
     tank_lo = np.array([0.0, y_lo, 0.0])
     tank_hi = np.array([L, W, H])
     water_hi = np.array([L, W, h])
-    fx = setup.block(tank_lo, water_hi, dp)
     polygon = columns.outline(v, (v["x_start"], yc))
-    keep = columns.outside_distance(fx[:, :2], polygon) >= th * (1.0 - 1e-6)
-    fx = np.ascontiguousarray(fx[keep])
-    layers = columns.layers_for(v)
-    wx = columns.tank_walls(tank_lo, tank_hi, dp, layers, half)
-    c = common.sound_speed(v, speed + math.sqrt(g * h))  # column speed + long-wave speed
-    eos = common.eos_params(v, c)
-    state = setup.at_rest(fx, wx, 1, dp, eos, g, common.initial_energy(v), [(tank_lo, water_hi)])
-    margin = (layers + 2) * dp
-    dom_lo = tank_lo - margin
-    dom_hi = tank_hi + margin
-    dom_hi[-1] = H + max(0.5, 10 * dp)
-    planes = [boundaries.SymmetryPlane(1, yc, 1)] if half else []
-    cfg = common.fluid_config(v, eos, dom_lo, dom_hi, symmetry=planes)
-    fluid = FluidSolver(cfg, state)
+    fluid, layers, c = columns.tank_fluid(
+        v, tank_lo, tank_hi, [(tank_lo, water_hi)], polygon, th, half, yc,
+        speed + math.sqrt(g * h),  # column speed + long-wave speed
+    )  # fmt: skip
+    state = fluid.state
 
     # ---------------------------------------------------------------- solid
     def vel(t):
