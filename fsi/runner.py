@@ -126,6 +126,7 @@ class _Recorder:
 
         s = fl.state
         surface = None
+        stress = None
         so = self.scene.solid
         if so is not None:
             try:
@@ -133,12 +134,15 @@ class _Recorder:
                 surface = (np.asarray(xs), np.asarray(so.surface().segments))
             except Exception:  # a user's solid without a drawable surface
                 surface = None
+            if surface is not None and hasattr(so, "surface_von_mises"):
+                stress = np.asarray(so.surface_von_mises())
         speed = np.sqrt(np.einsum("ij,ij->i", s.v, s.v))
         path = self.out_dir / f"snapshot_{probe.t:07.3f}s.png"
         try:
             snapshots.write_snapshot(
                 path, s.x, speed, dim=fl.cfg.dim, kind=s.kind, quantity="speed", unit="m/s",
-                t=probe.t, surface=surface, title=self.scene.name, spacing=fl.cfg.dp,
+                t=probe.t, surface=surface, surface_values=stress, title=self.scene.name,
+                spacing=fl.cfg.dp,
                 **self.scene.snapshot_view,
             )  # fmt: skip
             self.snap_paths.append(str(path))

@@ -620,6 +620,21 @@ class ElasticSolid:
         self.von_mises.x.scatter_forward()
         return vm
 
+    def surface_von_mises(self) -> np.ndarray:
+        """Von Mises stress at the wetted surface nodes, (n_surface,) Pa, the same on every rank.
+
+        Each node gets the mean of its cells' centre values (owned cells of its rank: a node on
+        a partition boundary sees only its rank's cells), for pictures of the stress on the
+        surface (:mod:`fsi.snapshots`); the field output has the cell values.
+        """
+        vm = self.compute_von_mises()
+        total = np.zeros(self.n_loc)
+        count = np.zeros(self.n_loc)
+        np.add.at(total, self._cell_nodes.ravel(), np.repeat(vm, self._cell_nodes.shape[1]))
+        np.add.at(count, self._cell_nodes.ravel(), 1.0)
+        nodal = total / np.maximum(count, 1.0)
+        return self._gather(nodal[self._surf_nodes][:, None])[:, 0]
+
     def write_fields(self, t: float | None = None) -> Path | None:
         """Append displacement, velocity (half step), von Mises stress and the held nodal
         surface forces (the fluid's contact forces in a coupled run) at time t.

@@ -238,3 +238,21 @@ def test_two_ranks():
     print(r.stdout[-3000:])
     assert r.returncode == 0, r.stdout[-5000:] + r.stderr[-5000:]
     assert "3 passed" in r.stdout
+
+
+def test_surface_von_mises_of_a_uniform_axial_strain():
+    """u_z = eps z on a free column: sigma_xx = sigma_yy = lambda eps, sigma_zz = (lambda +
+    2 mu) eps, so von Mises = |sigma_zz - sigma_xx| = 2 mu eps at every surface node (a linear
+    field: every cell's centre value is exact, so the nodal mean is too, to round-off)."""
+    import solid_dolfinx as sd
+
+    E, nu, eps = 3.1e9, 0.35, 1e-6
+    tm = sd.column_mesh("square", center=(0.0, 0.0), size=0.12, height=0.3, element_size=0.04)
+    solid = sd.ElasticSolid(
+        tm, youngs_modulus=E, poisson_ratio=nu, density=1190.0, wetted=["outer"]
+    )
+    solid.set_state(displacement=lambda x: np.stack([0 * x[0], 0 * x[0], eps * x[2]]))
+    vm = solid.surface_von_mises()
+    mu = E / (2 * (1 + nu))
+    assert vm.shape == (solid.surface().n_nodes,)
+    assert np.allclose(vm, 2 * mu * eps, rtol=1e-9)
