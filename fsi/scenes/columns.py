@@ -57,9 +57,6 @@ def solid_params(*, section: str, element_size: float, symmetry_help: str) -> li
         Param("policy", "subcycle", "-",
               "time step: global (one dt, eq 35) or subcycle (solid sub-steps per fluid step)",
               choices=("global", "subcycle")),
-        Param("snapshot_times", "", "s",
-              "times of the snapshot PNGs, comma separated ('' = 4 over the run, 'none' = off)",
-              kind="str"),
     ]  # fmt: skip
 
 

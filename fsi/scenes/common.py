@@ -120,6 +120,13 @@ def fluid_params(
             high=1e4,
         ),  # fmt: skip
         Param(
+            "snapshot_times",
+            "",
+            "s",
+            "times of the snapshot PNGs, comma separated ('' = 4 over the run, 'none' = off)",
+            kind="str",
+        ),
+        Param(
             "history_interval",
             0.0,
             "s",
@@ -259,3 +266,15 @@ def clamped_plate(
         formulation=formulation,
         name="plate",
     )
+
+
+def snapshot_times(values: dict) -> list[float]:
+    """The snapshot times (s) of a scene's ``snapshot_times`` parameter; ParameterError if bad."""
+    from ..snapshots import snapshot_times as parse
+
+    spec = values.get("snapshot_times", "")
+    spec = spec.strip() if isinstance(spec, str) else spec
+    try:
+        return parse(values["t_end"], spec)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None

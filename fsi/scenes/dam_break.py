@@ -189,4 +189,5 @@ def build(values: dict) -> Scene:
         field_interval=v["field_interval"],
         history_interval=v["history_interval"],
         notes=notes,
+        snapshot_times=common.snapshot_times(v),
     )

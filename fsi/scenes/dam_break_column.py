@@ -165,7 +165,7 @@ def build(values: dict, solid=None) -> Scene:
     v = dict(values)
     _check(v)
     columns.check_section(v)
-    snap = common_snapshot_times(v)
+    snap = common.snapshot_times(v)
     dp, g = v["dp"], v["gravity"]
     L, W, H = v["tank_length"], v["tank_width"], v["tank_height"]
     cx, cy = v["column_x"], v["column_y"]
@@ -298,20 +298,6 @@ def build(values: dict, solid=None) -> Scene:
         },  # fmt: skip
         force_scale=scale,
     )
-
-
-def common_snapshot_times(v: dict) -> list[float]:
-    spec = v["snapshot_times"].strip()
-    if spec.lower() == "none":
-        return []
-    try:
-        from ..snapshots import snapshot_times
-    except ImportError:  # pragma: no cover - module of the snapshot PNGs missing
-        return []
-    try:
-        return snapshot_times(v["t_end"], spec)
-    except ValueError as exc:
-        raise ParameterError(str(exc)) from None
 
 
 def analyse(hist: dict, v: dict, t_exp, f_exp, t_vel, u_vel) -> dict:

@@ -47,7 +47,6 @@ from .. import forces
 from ..params import Param, ParameterError
 from ..scene import Gauge, Reference, Scene
 from . import columns, common
-from .dam_break_column import common_snapshot_times
 
 #: Tables 8-9 (C_D, C_M)
 COEFFICIENTS = {"hollow-cylinder": (1.2, 2.0), "square": (1.6, 2.186), "diamond": (1.5, 2.194)}
@@ -165,7 +164,7 @@ def build(values: dict, solid=None) -> Scene:
     v = dict(values)
     columns.check_section(v)
     props = _check(v)
-    snap = common_snapshot_times(v)
+    snap = common.snapshot_times(v)
     dp, g = v["dp"], v["gravity"]
     L, W, H, h = v["tank_length"], v["tank_width"], v["tank_height"], v["water_depth"]
     yc = 0.5 * W
