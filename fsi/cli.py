@@ -112,14 +112,14 @@ def cmd_run(args) -> int:
     out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / args.scene
     import signal
 
-    def _stop(signum, frame):  # SIGTERM: stop like Ctrl-C, keeping what was computed
-        raise KeyboardInterrupt
-
-    old = signal.signal(signal.SIGTERM, _stop)
+    # SIGTERM (a cluster's time limit) and Ctrl-C stop the run after the current step and
+    # keep what was computed (fsi.runner.request_stop)
+    old = {sig: signal.signal(sig, runner.request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         res = runner.run(scene, out, progress=False if args.no_progress else None)
     finally:
-        signal.signal(signal.SIGTERM, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
     if runner._rank() == 0:
         _print_summary(res.summary, sys.stdout)
         print(f"[fsi] outputs in {out}/ (summary.json, history.csv, history.png, particles.xdmf)")

@@ -42,6 +42,22 @@ def _size() -> int:
     return 1
 
 
+#: set by :func:`request_stop` (a signal handler); the recorder stops the run at the next step
+_STOP = {"requested": False}
+
+
+def request_stop(signum=None, frame=None) -> None:
+    """Signal handler (SIGTERM, SIGINT): stop the run after the current step, keeping it.
+
+    Raising from the handler itself could land inside a compiled (Numba) kernel, which turns
+    the KeyboardInterrupt into a SystemError; so the first signal only sets a flag that the
+    recorder checks between steps. A second one interrupts at once.
+    """
+    if _STOP["requested"]:
+        raise KeyboardInterrupt
+    _STOP["requested"] = True
+
+
 @dataclass
 class RunResult:
     """What a run returns: its summary (as written to summary.json) and history columns."""
@@ -90,6 +106,8 @@ class _Recorder:
         )
 
     def sample(self, probe: Probe, force: bool = False) -> None:
+        if _STOP["requested"]:
+            raise KeyboardInterrupt  # between steps: everything so far is consistent
         sc = self.scene
         t0 = time.perf_counter()
         if force or probe.t >= self.next_hist - 1e-12:
@@ -233,6 +251,7 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
         ``summary["diagnosis"]`` says what happened; everything written so far stays.
     """
     out_dir = None if out_dir is None else pathlib.Path(out_dir)
+    _STOP["requested"] = False
     rec = _Recorder(scene, out_dir, progress)
     t0 = time.perf_counter()
     status = "completed"
