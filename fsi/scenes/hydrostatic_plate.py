@@ -96,6 +96,15 @@ from ..params import Param, ParameterError
 from ..scene import Gauge, Reference, Scene
 from . import common
 
+LEAVES_OUT = [
+    "the tank's side walls: symmetry planes x = 0 and x = L (and y = 0, y = width in 3D) hold "
+    "the column, as the paper's Fig 3 (no wall particles, no wall friction)",
+    "the third dimension by default (2D plane strain; --dim 3 is a slice of slice_width "
+    "with rollers on the plate's faces, which reproduces plane strain)",
+    "plate damping (solid_damping = 0, as the paper: it settles by radiating into the water)",
+]
+
+
 PARAMS = common.fluid_params(dp=0.02, t_end=1.0, field_interval=0.1) + [
     Param("plate_length", 1.0, "m", "plate span L between the clamped ends (= water width)",
           low=0.0, low_open=True, high=100.0),
