@@ -44,9 +44,17 @@ def test_dam_break_column_is_built_as_the_experiment():
     x = s.x[fl]
     gap = np.maximum.reduce([0.9 - x[:, 0], x[:, 0] - 1.02, np.abs(x[:, 1]) - 0.06])
     assert gap.min() >= 0.5 * dp - 1e-12
-    # hydrostatic rest: the water's mass is rho V within the EOS's compression (< 1 %)
-    vol = (water + bed - blocked) * dp**3
-    assert np.sum(s.m[fl]) / (1000.0 * vol) == pytest.approx(1.0, abs=0.02)
+    # hydrostatic rest, solved by hand: every particle is in the expansion branch of the
+    # Gruneisen EOS (eq 15, linear in mu = rho/rho0 - 1): rho0 C^2 mu + (gamma0 + a mu) E0 = P
+    # with P = rho0 g (top - z) (top 0.3 m in the column, dp on the bed), so
+    # mu = (P - gamma0 E0) / (rho0 C^2 + a E0) (Table 1: gamma0 0.11, a 3, E0 3.072e5 J/m^3);
+    # the solver inverts the EOS by Newton (to ~1e-12): 1e-9 leaves room for round-off only
+    c = sc.fluid.cfg.eos.sound_speed
+    top = np.where(x[:, 0] < 0.4, 0.3, dp)
+    mu = (1000.0 * 9.81 * (top - x[:, 2]) - 0.11 * 3.072e5) / (1000.0 * c * c + 3.0 * 3.072e5)
+    assert np.max(mu) < 0.0  # the whole column is in the expansion branch
+    np.testing.assert_allclose(s.rho[fl], 1000.0 * (1.0 + mu), rtol=1e-9)
+    np.testing.assert_allclose(s.m[fl], s.rho[fl] * dp**3, rtol=1e-12)  # volume dp^3
     # the column's wetted faces: 4 sides of 3 x 19 quads spanning the 0.12 x 0.12 x 0.75 box
     xn, _ = sc.solid.surface_state()
     seg = sc.solid.surface().segments
@@ -63,9 +71,7 @@ def test_dam_break_column_is_built_as_the_experiment():
 
 def test_full_tank_has_twice_the_particles_of_the_half():
     half = fsi.api.build_scene("dam-break-column", dp=0.02, snapshot_times="none")
-    full = fsi.api.build_scene(
-        "dam-break-column", dp=0.02, snapshot_times="none", symmetry="off"
-    )
+    full = fsi.api.build_scene("dam-break-column", dp=0.02, snapshot_times="none", symmetry="off")
     assert full.force_scale == 1.0
     # 0.61 / 0.02 -> 30 lattice rows across the full tank, 15 in the half: the counts differ
     # only where the full lattice (not symmetric about y = 0 then) meets the column's
@@ -129,7 +135,9 @@ def test_prescribed_column_follows_the_profile():
         col.advance(dt)
     travel = float(velocity_profile(0.5, 0.2, 0.35, 1.4)[2])
     # midpoint rule on a smooth u: error ~ dt^2 max|u''| t / 24 ~ 1e-6 m
-    assert col.surface_state()[0][:, 0] - x0[:, 0] == pytest.approx(np.full(x0.shape[0], travel), abs=1e-5)
+    assert col.surface_state()[0][:, 0] - x0[:, 0] == pytest.approx(
+        np.full(x0.shape[0], travel), abs=1e-5
+    )
 
 
 def test_surface_elevation_on_a_known_free_surface():
@@ -160,7 +168,9 @@ def test_moving_column_sections(section, D, A):
     xn, _ = sc.solid.surface_state()
     # the column stands through the floor's two boundary layers, 0.4 m high, centred at
     # (0.2, 0.15)
-    assert xn[:, 2].min() == pytest.approx(-2 * COARSE["dp"]) and xn[:, 2].max() == pytest.approx(0.4)
+    assert xn[:, 2].min() == pytest.approx(-2 * COARSE["dp"]) and xn[:, 2].max() == pytest.approx(
+        0.4
+    )
     assert 0.5 * (xn[:, 1].min() + xn[:, 1].max()) == pytest.approx(0.15)
     assert 0.5 * (xn[:, 0].min() + xn[:, 0].max()) == pytest.approx(0.2)
     note = next(n for n in sc.notes if n.startswith("section"))
@@ -177,6 +187,8 @@ def test_moving_column_sections(section, D, A):
         (dict(t_end=3.0), "t_end"),  # runs into the far wall
         (dict(x_start=0.01), "column"),  # sticks out of the near wall
         (dict(inner_diameter=0.2), "inner_diameter"),
+        (dict(phase_end=0.3), "phase_end"),  # before the ramp ends
+        (dict(phase_end=0.9), "phase_end"),  # after t_end (0.75 s)
     ],
 )
 def test_moving_column_bad_input(over, name):
@@ -299,11 +311,42 @@ def test_moving_column_short_run(tmp_path):
 def test_no_particle_starts_within_the_contact_thickness(column_x):
     """Off-lattice column positions: particles 0.005 m (< th = dp/2) from a face are cleared."""
     dp = 0.02
-    sc = fsi.api.build_scene(
-        "dam-break-column", dp=dp, column_x=column_x, snapshot_times="none"
-    )
+    sc = fsi.api.build_scene("dam-break-column", dp=dp, column_x=column_x, snapshot_times="none")
     s = sc.fluid.state
     x = s.x[s.kind == 0]
     lo, hi = column_x - 0.06, column_x + 0.06
     gap = np.maximum.reduce([lo - x[:, 0], x[:, 0] - hi, np.abs(x[:, 1]) - 0.06])
     assert gap.min() >= 0.5 * dp * (1 - 1e-6)
+
+
+@pytest.mark.mpi
+def test_elastic_snapshots_on_every_rank(tmp_path_factory):
+    """Under 2 ranks an elastic solid's surface stress for a snapshot is collective: every
+    rank must take part (rank 0 alone would wait forever in the gather); launched by
+    ``test_two_ranks``. The elastic plate (a DOLFINx box mesh) stands in for the columns,
+    whose meshes do not yet run on two ranks (see tests/test_column_meshes.py)."""
+    from mpi4py import MPI
+
+    world = MPI.COMM_WORLD
+    if world.size == 1:
+        pytest.skip("runs under mpiexec -n 2 (test_two_ranks)")
+    out = world.bcast(str(tmp_path_factory.mktemp("el")) if world.rank == 0 else None)
+    res = fsi.run(
+        "hydrostatic-plate", out=out, progress=False, dp=0.05, water_depth=0.5, t_end=0.004,
+        snapshot_times="0.002,0.004", field_interval=0.0,
+    )  # fmt: skip
+    assert res.ok
+    if world.rank == 0:
+        assert res.summary["mpi_ranks"] == 2
+        assert len(res.summary["snapshots"]) == 2
+
+
+def test_two_ranks():
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("already running under MPI")
+    from _mpi import run_marked_mpi
+
+    r = run_marked_mpi(__file__, timeout=300)
+    assert "1 passed" in r.stdout

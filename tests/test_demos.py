@@ -3,12 +3,12 @@ results as on one rank."""
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from _mpi import mpiexec
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMOS = sorted((ROOT / "demos").glob("*.py"))
@@ -51,10 +51,9 @@ def test_demo_runs_on_two_ranks(demo, tmp_path):
 
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("already running under MPI")
-    mpiexec = shutil.which("mpiexec") or str(Path(sys.executable).with_name("mpiexec"))
     env = dict(os.environ, FSI_DEMO_QUICK="1", PYTHONPATH=str(ROOT))
     r = subprocess.run(
-        [mpiexec, "-n", "2", sys.executable, str(demo)],
+        [mpiexec(), "-n", "2", sys.executable, str(demo)],
         cwd=tmp_path,
         env=env,
         capture_output=True,

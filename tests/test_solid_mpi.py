@@ -7,10 +7,6 @@ energies; it skips itself on one rank, where the two communicators coincide.
 the parallel path (and checks that both cases ran there, not skipped).
 """
 
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import dolfinx_solver  # noqa: F401
@@ -19,9 +15,8 @@ import dolfinx_solver  # noqa: F401
 
 import numpy as np
 import pytest
+from _mpi import run_marked_mpi
 from mpi4py import MPI
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(comm, dim, steps, output=None):
@@ -105,27 +100,6 @@ def test_ranks_agree(dim, tmp_path):
 def test_two_ranks():
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("already running under MPI")
-    mpiexec = shutil.which("mpiexec") or str(Path(sys.executable).with_name("mpiexec"))
-    if not Path(mpiexec).exists() and shutil.which(mpiexec) is None:
-        pytest.fail("mpiexec not found (it ships with the venv's MPI)")
-    cmd = [
-        mpiexec,
-        "-n",
-        "2",
-        sys.executable,
-        "-m",
-        "pytest",
-        "-q",
-        "-s",
-        "-m",
-        "mpi",
-        "-p",
-        "no:cacheprovider",
-        str(Path(__file__)),
-    ]
-    env = dict(os.environ)
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
-    print(r.stdout[-3000:])
-    assert r.returncode == 0, r.stdout[-5000:] + r.stderr[-5000:]
+    r = run_marked_mpi(__file__)
     assert "2 passed" in r.stdout and "skipped" not in r.stdout
     assert r.stdout.count("ranks=2 dim=") == 2  # rank 0 printed both comparisons

@@ -57,7 +57,6 @@ from . import columns, common
 DATA = pathlib.Path(__file__).resolve().parent.parent / "data"
 FORCE_CSV = "yeh_petroff_force.csv"
 VELOCITY_CSV = "yeh_petroff_velocity.csv"
-PEAK_MEASURED_N = 33.1  # /work/shared/data/README.md
 
 _fluid = common.fluid_params(dp=0.02, t_end=3.0, field_interval=0.1, dim=3)
 _fluid = columns.replace_param(_fluid, "dim", choices=(3,), help="space dimension (3D only)")

@@ -122,9 +122,8 @@ def _check(v: dict) -> dict:
     common.resolution_check(v, ("water_depth", v["water_depth"]))
     L, W = v["tank_length"], v["tank_width"]
     props = _section(v)
-    half_x = props["half_length_m"]
-    half_y = props["half_width_m"]
-    if half_y > 0.5 * W - v["dp"] or v["x_start"] - half_x < v["dp"]:
+    half = props["half_extent_m"]
+    if half > 0.5 * W - v["dp"] or v["x_start"] - half < v["dp"]:
         raise ParameterError(
             f"column (x_start = {v['x_start']:g} m, section {v['section']} of size "
             f"{v['column_size']:g} m) lies outside the tank [0, {L:g}] x [0, {W:g}] m"
@@ -134,12 +133,18 @@ def _check(v: dict) -> dict:
             f"parameter 'water_depth' = {v['water_depth']!r} m exceeds tank_height "
             f"({v['tank_height']:g} m) or column_height ({v['column_height']:g} m)"
         )
+    pe = v["phase_end"]
+    if pe and not (v["ramp_end"] < pe <= v["t_end"]):
+        raise ParameterError(
+            f"parameter 'phase_end' = {pe!r} s is outside the allowed range: 0 (= t_end) or "
+            f"(ramp_end, t_end] = ({v['ramp_end']:g}, {v['t_end']:g}] s"
+        )
     _, _, travel = velocity_profile(v["t_end"], v["rest_time"], v["ramp_end"], v["top_speed"])
-    lead = v["x_start"] + half_x + float(travel)
+    lead = v["x_start"] + half + float(travel)
     limit = L - v["wall_clearance"]
     if lead > limit:
         u = v["top_speed"]
-        t_max = v["ramp_end"] + (limit - v["x_start"] - half_x - 0.5 * u * (
+        t_max = v["ramp_end"] + (limit - v["x_start"] - half - 0.5 * u * (
             v["ramp_end"] - v["rest_time"])) / u  # fmt: skip
         raise ParameterError(
             f"parameter 't_end' = {v['t_end']!r} s brings the column's leading face to "
@@ -154,9 +159,9 @@ def _section(v: dict) -> dict:
 
     props = section_properties(v["section"], v["column_size"], v["inner_diameter"])
     s = v["column_size"]
+    # the sections are symmetric under a quarter turn: the same half extent along x and y
     half = {"hollow-cylinder": 0.5 * s, "square": 0.5 * s, "diamond": s / math.sqrt(2.0)}
-    props["half_length_m"] = half[v["section"]]
-    props["half_width_m"] = half[v["section"]]
+    props["half_extent_m"] = half[v["section"]]
     return props
 
 
@@ -208,7 +213,7 @@ def build(values: dict, solid=None) -> Scene:
     c_d = v["drag_coefficient"] or COEFFICIENTS[v["section"]][0]
     c_m = v["inertia_coefficient"] or COEFFICIENTS[v["section"]][1]
     width, area = props["projected_width_m"], props["area_m2"]
-    half_x = props["half_length_m"]
+    half_x = props["half_extent_m"]
 
     # ---------------------------------------------------------------- gauges
     def force(pr):
