@@ -98,7 +98,8 @@ class _Recorder:
         so = scene.solid
         if out_dir is not None and so is not None and hasattr(so, "set_output"):
             so.set_output(out_dir / "solid.xdmf")  # collective: every rank calls it
-        self.snap_times = sorted(scene.snapshot_times) if self.root else []
+        # every rank follows the snapshot times: an elastic solid's surface stress is collective
+        self.snap_times = sorted(scene.snapshot_times) if out_dir is not None else []
         self.snap_paths: list[str] = []
         self.timings = {"gauges": 0.0, "fields": 0.0, "snapshots": 0.0}
         self.progress = output.Progress(
@@ -153,7 +154,9 @@ class _Recorder:
             except Exception:  # a user's solid without a drawable surface
                 surface = None
             if surface is not None and hasattr(so, "surface_von_mises"):
-                stress = np.asarray(so.surface_von_mises())
+                stress = np.asarray(so.surface_von_mises())  # collective
+        if not self.root:
+            return
         speed = np.sqrt(np.einsum("ij,ij->i", s.v, s.v))
         path = self.out_dir / f"snapshot_{probe.t:07.3f}s.png"
         try:

@@ -129,6 +129,19 @@ def check_cell_type(msh, source: str) -> None:
         )
 
 
+def _partitioner(comm):
+    """The cell partitioner of DOLFINx's built-in meshes: facet-sharing cells ghosted.
+
+    ``dolfinx.mesh.create_mesh`` defaults to no ghost cells, ``create_box`` (whose meshes
+    the solid reproduces on any number of ranks) ghosts the cells that share a facet; meshes
+    built from arrays use the same mode. Known defect: :func:`column_mesh` solids still
+    diverge on two ranks in some placements (``tests/test_column_meshes.py``).
+    """
+    if comm.size == 1:
+        return None
+    return dmesh.create_cell_partitioner(dmesh.GhostMode.shared_facet, 2)
+
+
 def box_mesh(
     lower: Sequence[float],
     upper: Sequence[float],
@@ -384,7 +397,7 @@ def _read_meshio(path: Path, comm) -> TaggedMesh:
     perm = dgmsh.cell_perm_array(ct, nv)
     cells = np.ascontiguousarray(cells[:, perm], dtype=np.int64)
     domain = dgmsh.ufl_mesh(3 if dim == 2 else 5, dim, np.float64)
-    msh = dmesh.create_mesh(comm, cells, domain, pts)
+    msh = dmesh.create_mesh(comm, cells, domain, pts, partitioner=_partitioner(comm))
     check_cell_type(msh, str(path))
     local_e, local_v = dolfinx.io.distribute_entity_data(
         msh, dim - 1, facets.astype(np.int64), fvals.astype(np.int32)
@@ -597,7 +610,7 @@ def column_mesh(
     else:
         x, cells = np.zeros((0, 3)), np.zeros((0, 8), dtype=np.int64)
     element = basix.ufl.element("Lagrange", "hexahedron", 1, shape=(3,))
-    msh = dmesh.create_mesh(comm, cells, element, x)
+    msh = dmesh.create_mesh(comm, cells, element, x, partitioner=_partitioner(comm))
     check_cell_type(msh, f"column-{section}")
     fdim = 2
     msh.topology.create_connectivity(fdim, 3)

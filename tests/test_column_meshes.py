@@ -12,11 +12,6 @@ sums of a few hundred terms, 1e-12 relative leaves ~1e4 ulps of margin.
 """
 
 import math
-import os
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import dolfinx_solver  # noqa: F401
 
@@ -25,6 +20,7 @@ import dolfinx_solver  # noqa: F401
 import numpy as np
 import pytest
 import ufl
+from _mpi import run_marked_mpi
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
@@ -33,7 +29,6 @@ from coupling.rigid import segment_normals
 from coupling.shapes import column_surface, layer_count, section_properties
 from solid_dolfinx import COLUMN_TAGS, ElasticSolid, MeshError, column_mesh
 
-ROOT = Path(__file__).resolve().parents[1]
 RTOL = 1e-12  # round-off, see module docstring
 CENTER = (1.3, -0.4)
 MAT = dict(youngs_modulus=67.5e9, poisson_ratio=0.34, density=2700.0)
@@ -190,6 +185,42 @@ def test_bad_input_names_the_parameter():
 
 
 @pytest.mark.mpi
+@pytest.mark.xfail(
+    MPI.COMM_WORLD.size > 1, strict=True,
+    reason="elastic column diverges on 2 ranks (known defect, see the docstring)",
+)  # fmt: skip
+def test_dynamics_agree_across_ranks():
+    """200 explicit steps of the clamped square column under a uniform side load: the same
+    displacement on 2 ranks as on one (the operators are the same sums in another order:
+    round-off, 1e-9).
+
+    KNOWN DEFECT: on two ranks the column diverges (NaN or 1e249 within 200 steps at this
+    centre; at (0.96, 0) it agrees), while the box meshes of the plate scenes agree with
+    serial. Not found yet; until it is, the elastic columns are serial-only (the rigid and
+    prescribed columns, plain numpy, run on any number of ranks). Strict xfail: the test
+    reports when the defect is gone.
+    """
+    world = MPI.COMM_WORLD
+    if world.size == 1:
+        pytest.skip("compares 2 ranks with one: runs under mpiexec -n 2 (test_two_ranks)")
+    kw = CASES["square"]
+    out = []
+    for comm in (world, MPI.COMM_SELF):
+        s = _solid(column_mesh("square", center=CENTER, comm=comm, **kw))
+        x0, _ = s.surface_state()
+        f = np.zeros_like(x0)
+        f[:, 0] = 1.0  # N per surface node
+        dt = 0.9 * s.stable_dt()
+        for _ in range(200):
+            s.apply_surface_forces(f)
+            s.advance(dt)
+        out.append(s.surface_state()[0] - x0)
+    assert np.all(np.isfinite(out[0]))
+    assert np.max(np.abs(out[0])) > 0.0
+    np.testing.assert_allclose(out[0], out[1], rtol=0, atol=1e-9 * np.max(np.abs(out[1])))
+
+
+@pytest.mark.mpi
 @pytest.mark.parametrize("section", list(CASES))
 def test_ranks_agree(section):
     kw = CASES[section]
@@ -214,30 +245,8 @@ def test_ranks_agree(section):
 def test_two_ranks():
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("already running under MPI")
-    mpiexec = shutil.which("mpiexec") or str(Path(sys.executable).with_name("mpiexec"))
-    if not Path(mpiexec).exists() and shutil.which(mpiexec) is None:
-        pytest.fail("mpiexec not found (it ships with the venv's MPI)")
-    cmd = [
-        mpiexec,
-        "-n",
-        "2",
-        sys.executable,
-        "-m",
-        "pytest",
-        "-q",
-        "-s",
-        "-m",
-        "mpi",
-        "-p",
-        "no:cacheprovider",
-        str(Path(__file__)),
-    ]
-    r = subprocess.run(
-        cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=dict(os.environ)
-    )
-    print(r.stdout[-3000:])
-    assert r.returncode == 0, r.stdout[-5000:] + r.stderr[-5000:]
-    assert "3 passed" in r.stdout
+    r = run_marked_mpi(__file__)
+    assert "3 passed" in r.stdout and "1 xfailed" in r.stdout
 
 
 def test_surface_von_mises_of_a_uniform_axial_strain():
