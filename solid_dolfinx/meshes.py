@@ -134,8 +134,7 @@ def _partitioner(comm):
 
     ``dolfinx.mesh.create_mesh`` defaults to no ghost cells, ``create_box`` (whose meshes
     the solid reproduces on any number of ranks) ghosts the cells that share a facet; meshes
-    built from arrays use the same mode. Known defect: :func:`column_mesh` solids still
-    diverge on two ranks in some placements (``tests/test_column_meshes.py``).
+    built from arrays use the same mode.
     """
     if comm.size == 1:
         return None

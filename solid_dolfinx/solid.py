@@ -20,7 +20,10 @@ v^(n+1/2) = v_p(t^n + dt/2).
 The internal force K u is one sparse mat-vec per step: K is assembled once into a
 ``dolfinx.la.MatrixCSR`` (owned rows complete after ``scatter_reverse``) from the element
 matrices, and ``MatrixCSR.mult`` is called on the displacement vector, whose ghosts are
-refreshed (``scatter_forward``) after every update. This was measured to be about 14 times
+refreshed (``scatter_forward``) after every update. In parallel the matrix's column map has
+more ghosts than the displacement space (owned rows gather columns of cells on other ranks that
+touch the row's node through a vertex or an edge only), so the mat-vec reads a copy of u on
+the column map, refreshed before each product. This was measured to be about 14 times
 faster than assembling the action of the stiffness form with ``dolfinx.fem.assemble_vector``
 (12 us vs 170 us on the 410-dof plate, 335 us vs 4.4 ms on 5.5k dofs) and 1.5-3 times faster
 than an element-by-element numpy product; there is no linear solve. Each rank updates only its
@@ -325,6 +328,23 @@ class ElasticSolid:
             )
         K.data[:] = data
         K.scatter_reverse()
+        # The column map of K is wider than V's index map in parallel: scatter_reverse brings
+        # the rows of owned dofs assembled on other ranks, whose columns include dofs this rank
+        # does not hold (cells that touch an owned node through a vertex or an edge only, not
+        # ghosted in shared_facet mode). V's ghosts come first in the column map, in V's order,
+        # the extra ones after them; MatrixCSR.mult indexes x by column, so it needs a vector
+        # on the column map (on V's vector it would read past the end of the array).
+        cmap = K.index_map(1)
+        vghosts = self.V.dofmap.index_map.ghosts
+        vghosts = (dim * np.asarray(vghosts, dtype=np.int64)[:, None] + np.arange(dim)).ravel()
+        if cmap.size_local != self.n_own * dim or not np.array_equal(
+            np.asarray(cmap.ghosts[: vghosts.size], dtype=np.int64), vghosts
+        ):  # pragma: no cover - DOLFINx keeps the row-space ghosts first
+            raise RuntimeError("the stiffness column map does not extend the dof index map")
+        if cmap.num_ghosts == vghosts.size:
+            self._ucol = None  # serial, or no extra columns: multiply u.x directly
+        else:
+            self._ucol = la.vector(cmap, 1)
         # lumped mass: cell contributions summed, ghost parts sent to owners, ghosts refreshed
         mv = la.vector(self.V.dofmap.index_map, 1)
         mv.array[:] = mass
@@ -461,7 +481,13 @@ class ElasticSolid:
     def _internal_force(self) -> np.ndarray:
         """K u on the owned dofs, (n_own * dim,) N (a view, overwritten by the next call)."""
         self._fa[:] = 0.0
-        self.K.mult(self.u.x, self._fint.x)
+        x = self._ucol
+        if x is None:
+            x = self.u.x
+        else:  # the column-map copy of u: owned values, then every ghost column refreshed
+            x.array[: self._u_own.size] = self._u_own
+            x.scatter_forward()
+        self.K.mult(x, self._fint.x)
         return self._f_own
 
     def _sum(self, x: float) -> float:

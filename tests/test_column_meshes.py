@@ -185,20 +185,16 @@ def test_bad_input_names_the_parameter():
 
 
 @pytest.mark.mpi
-@pytest.mark.xfail(
-    MPI.COMM_WORLD.size > 1, strict=True,
-    reason="elastic column diverges on 2 ranks (known defect, see the docstring)",
-)  # fmt: skip
 def test_dynamics_agree_across_ranks():
     """200 explicit steps of the clamped square column under a uniform side load: the same
     displacement on 2 ranks as on one (the operators are the same sums in another order:
     round-off, 1e-9).
 
-    KNOWN DEFECT: on two ranks the column diverges (NaN or 1e249 within 200 steps at this
-    centre; at (0.96, 0) it agrees), while the box meshes of the plate scenes agree with
-    serial. Not found yet; until it is, the elastic columns are serial-only (the rigid and
-    prescribed columns, plain numpy, run on any number of ranks). Strict xfail: the test
-    reports when the defect is gone.
+    Regression test: the stiffness mat-vec used to multiply the displacement vector of the P1
+    space, whose ghosts are fewer than the columns of the assembled CSR matrix in parallel
+    (owned rows also couple to nodes of cells that touch them only at a vertex or an edge,
+    on the other rank); ``MatrixCSR.mult`` then read past the end of the array, and the
+    column diverged (NaN or 1e249 within 200 steps) or drifted, depending on the memory.
     """
     world = MPI.COMM_WORLD
     if world.size == 1:
@@ -246,7 +242,7 @@ def test_two_ranks():
     if MPI.COMM_WORLD.size > 1:
         pytest.skip("already running under MPI")
     r = run_marked_mpi(__file__)
-    assert "3 passed" in r.stdout and "1 xfailed" in r.stdout
+    assert "4 passed" in r.stdout
 
 
 def test_surface_von_mises_of_a_uniform_axial_strain():
