@@ -323,8 +323,8 @@ def test_no_particle_starts_within_the_contact_thickness(column_x):
 def test_elastic_snapshots_on_every_rank(tmp_path_factory):
     """Under 2 ranks an elastic solid's surface stress for a snapshot is collective: every
     rank must take part (rank 0 alone would wait forever in the gather); launched by
-    ``test_two_ranks``. The elastic plate (a DOLFINx box mesh) stands in for the columns,
-    whose meshes do not yet run on two ranks (see tests/test_column_meshes.py)."""
+    ``test_two_ranks``. The elastic plate (a DOLFINx box mesh) stands in for the columns
+    (whose two-rank dynamics test_elastic_column_on_two_ranks_matches_serial checks)."""
     from mpi4py import MPI
 
     world = MPI.COMM_WORLD
@@ -350,3 +350,40 @@ def test_two_ranks():
 
     r = run_marked_mpi(__file__, timeout=300)
     assert "1 passed" in r.stdout
+
+
+def test_elastic_column_on_two_ranks_matches_serial(tmp_path):
+    """The DOLFINx column hit by the wave (dp 0.03 m, the column moved to x = 0.5 m so that the
+    wave reaches it within 0.12 s): the contact force and the von Mises stress on two ranks
+    (mesh distributed, the fluid on every rank) against one, every step.
+
+    Tolerance 1e-9 of each history's largest value: the two runs do the same arithmetic but
+    for the order of the solid's sums across ranks (round-off, ~1e-16 relative per step),
+    grown over ~700 coupled steps; measured 6e-14 (fx) and 5e-14 (von Mises). Before the
+    stiffness mat-vec read u on the matrix's column map the two-rank column diverged.
+    """
+    import subprocess
+    import sys
+
+    from _mpi import ROOT, mpiexec
+
+    args = ["run", "dam-break-column", "--dp", "0.03", "--t-end", "0.12", "--set",
+            "solid=elastic", "--set", "column_x=0.5", "--set", "snapshot_times=none",
+            "--no-progress"]  # fmt: skip
+    r = subprocess.run(
+        [mpiexec(), "-n", "2", sys.executable, "-m", "fsi", *args, "--out", str(tmp_path / "two")],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    one = fsi.run("dam-break-column", out=tmp_path / "one", progress=False, dp=0.03,
+                  t_end=0.12, solid="elastic", column_x=0.5, snapshot_times="none")  # fmt: skip
+    assert one.ok
+    two = json.loads((tmp_path / "two" / "summary.json").read_text())
+    assert two["mpi_ranks"] == 2
+    h1 = np.genfromtxt(tmp_path / "one" / "history.csv", delimiter=",", names=True)
+    h2 = np.genfromtxt(tmp_path / "two" / "history.csv", delimiter=",", names=True)
+    assert h1.size == h2.size
+    for k in ("fx_N", "vm_max_Pa"):
+        scale = np.abs(h1[k]).max()
+        assert scale > (10.0 if k == "fx_N" else 1e3)  # the wave has hit the column
+        np.testing.assert_allclose(h2[k], h1[k], rtol=0, atol=1e-9 * scale, err_msg=k)

@@ -201,16 +201,8 @@ def elastic_column(v: dict, center, z0: float, z1: float, gravity: float, prescr
     Clamped at the bottom when ``prescribed`` is None; otherwise its top face is driven with
     the prescribed velocity v(t) -> (3,) m/s (the paper drives the column).
     """
-    from mpi4py import MPI
-
     import solid_dolfinx as sd
 
-    if MPI.COMM_WORLD.size > 1:
-        raise ParameterError(
-            "parameter 'solid' = 'elastic' runs on one MPI rank only for now: the elastic "
-            "column diverges on several ranks (a known defect, tests/test_column_meshes.py); "
-            "allowed under mpiexec: solid=rigid"
-        )
     sd.validate_material(v["youngs_modulus"], v["poisson_ratio"], v["solid_density"])
     tm = sd.column_mesh(
         v["section"], center=center, size=v["column_size"],
