@@ -24,10 +24,25 @@ as ``plain_rates``) on the same data and prints its deviation from the optimised
 ``--cold`` compiles into a fresh Numba cache, so the first call shows the compile time
 rather than a cache load.
 
+Each block ends with the ratios the throughput goals are stated in (measured in this one
+run, so that machines of different speed compare): the full step over the rates alone
+(goal >= 0.85), the rates over the plain gather loop (``--baseline``; goal >= 4 in 3D), and
+the split of the step (search: order, EOS and cell list; rates; advance: leap-frog and
+guards; dt: the stable step). ``--sort-ab`` times the step with the particles put in cell
+order every evaluation, every 10 (the default) and never.
+
+``--curve`` times the full 3D step from about 20,000 to 1,000,000 particles (``--sizes``) and
+prints the time per particle per step against its mean (goal: within +-20 %), with a PNG
+(``--png``). ``--coupled`` runs the coupled 3D scenes for a few steps (the hydrostatic plate's
+3D slice and the dam-break column, ``fsi.run``) and prints the split of their wall time
+(``wall_time_shares`` of the summary: fluid, contact, solid, gauges and output, other).
+
 Usage::
 
     python benchmarks/bench_rates.py [--n 54] [--n2d 400] [--threads T] [--repeat 5]
                                      [--baseline] [--cold] [--skip-2d] [--skip-step]
+                                     [--sort-ab] [--curve [--sizes 20000,...] [--png F]]
+                                     [--coupled]
 """
 
 from __future__ import annotations
@@ -57,7 +72,29 @@ def _parse(argv):
     ap.add_argument("--cold", action="store_true", help="compile into a fresh Numba cache")
     ap.add_argument("--skip-2d", action="store_true", help="only the 3D block")
     ap.add_argument("--skip-step", action="store_true", help="no FluidSolver.step() timing")
+    ap.add_argument("--sort-ab", action="store_true", help="step with sort_interval 1, 10, 0")
+    ap.add_argument("--curve", action="store_true", help="3D step time per particle vs N")
+    ap.add_argument(
+        "--sizes", default="20000,50000,100000,200000,500000,1000000",
+        help="particle counts of --curve",
+    )  # fmt: skip
+    ap.add_argument("--png", default="step_cost_vs_n.png", help="figure of --curve")
+    ap.add_argument("--coupled", action="store_true", help="split of coupled 3D scene steps")
     return ap.parse_args(argv)
+
+
+def cpu_model() -> str:
+    """The CPU's model name (Linux /proc/cpuinfo), or the platform's processor string."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
 
 
 def main(argv=None) -> None:
@@ -72,6 +109,7 @@ def main(argv=None) -> None:
         numba.set_num_threads(a.threads)
     threads = numba.get_num_threads()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"CPU: {cpu_model()}")
     print(
         f"numba {numba.__version__}, {threads} thread(s) of {numba.config.NUMBA_NUM_THREADS} "
         f"({os.cpu_count()} CPUs), load average {load:.2f}"
@@ -80,6 +118,10 @@ def main(argv=None) -> None:
     bench(a.n, 3, a, threads)
     if not a.skip_2d:
         bench(a.n2d, 2, a, threads)
+    if a.curve:
+        curve([int(v) for v in a.sizes.split(",")], a, threads)
+    if a.coupled:
+        coupled()
 
 
 # ------------------------------------------------------------------------------------------
@@ -247,13 +289,125 @@ def bench(n: int, dim: int, a, threads: int) -> None:
     if not a.skip_step:
         solver = FluidSolver(cfg, state)
         solver.step()  # warm-up (compiles the integrator kernels)
-        med_f, _, _ = timed(solver.step, a.repeat)
+        med_f, split = step_timing(solver, max(a.repeat, 10))
         print(
             f"{dim}D full FluidSolver.step() (sort, EOS, search, rates, leap-frog, guards, "
             f"median): {npart / med_f / threads:.4g} particle updates/s/core "
             f"({med_f * 1e3:.1f} ms/step)"
         )
+        print("  split of the step: " + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in split))
+        # the rates alone again, right after the step, so that both see the same machine
+        med2, _, _ = timed(lambda: compute_rates(*args), a.repeat)
+        rates_t = min(med, med2)
+        print(
+            f"{dim}D ratio full step / rates alone: {rates_t / med_f:.2f} (goal >= 0.85; rates "
+            f"alone {rates_t * 1e3:.1f} ms, the better of the two timings)"
+        )
+        if a.sort_ab:
+            for every in (1, 10, 0):
+                st2, cfg2 = make_state(n, dim, threads)
+                cfg2.sort_interval = every
+                sv = FluidSolver(cfg2, st2)
+                sv.step()
+                t_ab, _ = step_timing(sv, max(a.repeat, 10))
+                print(
+                    f"  sort every {every or 'never'}: {t_ab * 1e3:.1f} ms/step "
+                    f"({npart / t_ab / threads:.4g} particle updates/s/core)"
+                )
+    if a.baseline:
+        print(
+            f"{dim}D ratio rates / plain gather loop: {med_p / med:.2f}"
+            + (" (goal >= 4)" if dim == 3 else "")
+        )
     sys.stdout.flush()
+
+
+def step_timing(solver, steps: int):
+    """(median wall s per FluidSolver.step() over ``steps`` steps, [(part, mean s)]): the
+    parts are the solver's own timings (search: order, EOS and cell list; rates; advance:
+    leap-frog and guards) and the rest of the step (the stable dt)."""
+    walls = []
+    t0 = {k: v for k, v in solver.timings.items()}
+    for _ in range(steps):
+        t = time.perf_counter()
+        solver.step()
+        walls.append(time.perf_counter() - t)
+    parts = [(k, (solver.timings[k] - t0[k]) / steps) for k in ("search", "rates", "advance")]
+    parts.append(("dt and the rest", max(sum(walls) / steps - sum(v for _, v in parts), 0.0)))
+    return statistics.median(walls), parts
+
+
+def curve(sizes, a, threads: int) -> None:
+    """Full 3D step time per particle against the particle count, and its PNG."""
+    from fluid_sph.solver import FluidSolver
+
+    rows = []
+    for target in sizes:
+        n = max(4, round(target ** (1.0 / 3.0)))
+        state, cfg = make_state(n, 3, threads)
+        solver = FluidSolver(cfg, state)
+        solver.step()
+        steps = max(5, min(20, int(2e6 // state.n)))
+        med, _ = step_timing(solver, steps)
+        rows.append((state.n, med, med / state.n))
+        print(
+            f"  3D N = {state.n}: {med * 1e3:.1f} ms/step, {med / state.n * 1e9:.0f} ns per "
+            f"particle per step ({steps} steps)"
+        )
+        sys.stdout.flush()
+    per = [r[2] for r in rows]
+    mean = statistics.fmean(per)
+    spread = max(abs(p / mean - 1.0) for p in per)
+    print(
+        f"3D step cost per particle from {rows[0][0]} to {rows[-1][0]} particles: mean "
+        f"{mean * 1e9:.0f} ns, largest deviation {100 * spread:.1f} % (goal within +-20 %)"
+    )
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.semilogx([r[0] for r in rows], [p * 1e9 for p in per], "o-", label="full step")
+        ax.axhline(mean * 1e9, color="k", lw=0.8)
+        ax.axhspan(0.8 * mean * 1e9, 1.2 * mean * 1e9, color="0.9", label="mean +-20 %")
+        ax.set_xlabel("particles (3D block)")
+        ax.set_ylabel("wall time per particle per step (ns)")
+        ax.set_ylim(0, 1.5 * max(per) * 1e9)
+        ax.set_title(f"FluidSolver.step(), {threads} thread(s), {cpu_model()}", fontsize=8)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(a.png, dpi=120)
+        plt.close(fig)
+        print(f"  figure: {a.png}")
+    except ImportError:  # pragma: no cover - matplotlib is a dependency
+        pass
+
+
+def coupled() -> None:
+    """Split of the wall time of a few steps of the coupled 3D scenes (fsi.run)."""
+    import tempfile as _tf
+
+    import fsi
+
+    cases = [
+        ("hydrostatic-plate", dict(dim=3, t_end=0.01)),
+        ("dam-break-column", dict(t_end=0.01, snapshot_times="")),
+    ]
+    for name, kw in cases:
+        with _tf.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            res = fsi.run(name, out=d, progress=False, **kw)
+            wall = time.perf_counter() - t0
+        sm = res.summary
+        shares = sm.get("wall_time_shares", {})
+        print(
+            f"coupled {name} ({sm.get('particles', {}).get('total', '?')} particles, "
+            f"{sm.get('fluid_steps', '?')} steps, {wall:.1f} s with start-up): "
+            + ", ".join(f"{k} {100 * v:.1f} %" for k, v in shares.items())
+        )
+        sys.stdout.flush()
 
 
 # ------------------------------------------------------------------------------------------

@@ -46,8 +46,10 @@ def predict_velocity(v, acc, kind, dt_prev, out):
 
 
 @njit(cache=True, parallel=True)
-def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec):
-    """Advance one step in place; returns (kinetic, potential, internal, wall power, sum m|a|^2).
+def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rho_lo, rho_hi,
+             lo, hi):  # fmt: skip
+    """Advance one step in place; returns (kinetic, potential, internal, wall power,
+    sum m|a|^2, suspects).
 
     The energies are those of level k: kinetic from v^k = (v^{k-1/2} + v^{k+1/2})/2,
     potential -m g.x^k of the fluid, internal sum m e^k of every particle. The wall power
@@ -58,6 +60,10 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec):
         rho, e: (N,) updated in place. m: (N,). acc, drho, de: rates at level k.
         kind: (N,) int8. dt_prev, dt: dt_{k-1/2}, dt_{k+1/2} in s.
         wall_v: (dim,) velocity of moving walls, m/s. gvec: (3,) gravity, m/s^2.
+        rho_lo, rho_hi, lo, hi: the guards' density interval (kg/m^3) and domain box (dim,)
+            (m): ``suspects`` counts the particles that may break a guard after the step
+            (:func:`check` names the first; 0 means none does), so that the serial check
+            runs only when one might (the pass over the particles is this one).
     """
     n, dim = x.shape
     kick = 0.5 * (dt_prev + dt)
@@ -66,11 +72,15 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec):
     ue = 0.0
     pw = 0.0
     ma2 = 0.0
+    suspects = 0
     for i in prange(n):
         ue += m[i] * e[i]
-        rho[i] += dt * drho[i]
+        r = rho[i] + dt * drho[i]
+        rho[i] = r
         e[i] += dt * de[i]
         k = kind[i]
+        # not (inside): NaN compares false, so a NaN density is a suspect too
+        bad = not (r >= rho_lo and r <= rho_hi)
         if k == FLUID:
             v2 = 0.0
             gx = 0.0
@@ -83,18 +93,27 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec):
                 v2 += vk * vk
                 gx += gvec[d] * x[i, d]
                 v[i, d] = vnew
-                x[i, d] += dt * vnew
+                xn = x[i, d] + dt * vnew
+                x[i, d] = xn
+                if not (xn >= lo[d] and xn <= hi[d] and np.isfinite(vnew)):
+                    bad = True
             ke += 0.5 * m[i] * v2
             pe -= m[i] * gx
             ma2 += m[i] * a2
-        elif k == MOVING_WALL:
-            p = 0.0
+        else:
+            if k == MOVING_WALL:
+                p = 0.0
+                for d in range(dim):
+                    v[i, d] = wall_v[d]
+                    p -= m[i] * acc[i, d] * wall_v[d]
+                    x[i, d] += dt * wall_v[d]
+                pw += p
             for d in range(dim):
-                v[i, d] = wall_v[d]
-                p -= m[i] * acc[i, d] * wall_v[d]
-                x[i, d] += dt * wall_v[d]
-            pw += p
-    return ke, pe, ue, pw, ma2
+                if not (np.isfinite(x[i, d]) and np.isfinite(v[i, d])):
+                    bad = True
+        if bad:
+            suspects += 1
+    return ke, pe, ue, pw, ma2, suspects
 
 
 @njit(cache=True)

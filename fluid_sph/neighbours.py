@@ -36,9 +36,7 @@ def make_grid(x: np.ndarray, support: float, reach: int = 2, max_cells_per_parti
     ``max_cells_per_particle * N`` cells (sparse splashes), keeping memory O(N).
     """
     dim = x.shape[1]
-    # column by column: numpy's min(axis=0) of an (N, 3) C array is ~20x slower
-    lo = np.array([x[:, d].min() for d in range(dim)])
-    hi = np.array([x[:, d].max() for d in range(dim)])
+    lo, hi = bounds(x)
     cell = support / reach
     n = x.shape[0]
     while True:
@@ -53,12 +51,30 @@ def make_grid(x: np.ndarray, support: float, reach: int = 2, max_cells_per_parti
     return CellGrid(origin=origin, cell=float(cell), counts=counts, reach=reach)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
+def bounds(x):
+    """Bounding box of positions x (N, dim), N > 0: (lo (dim,), hi (dim,)), m. One pass per
+    axis in parallel (numpy's min(axis=0) of an (N, 3) C array is ~20x slower)."""
+    n, dim = x.shape
+    lo = np.empty(dim)
+    hi = np.empty(dim)
+    for d in range(dim):
+        a = np.inf
+        b = -np.inf
+        for i in prange(n):
+            a = min(a, x[i, d])
+            b = max(b, x[i, d])
+        lo[d] = a
+        hi[d] = b
+    return lo, hi
+
+
+@njit(cache=True, parallel=True)
 def cell_index(x, origin, cell, counts, out):
     """Linear cell index of every particle; x (N, dim)."""
     dim = x.shape[1]
     inv = 1.0 / cell
-    for i in range(x.shape[0]):
+    for i in prange(x.shape[0]):
         ix = int((x[i, 0] - origin[0]) * inv)
         iy = int((x[i, 1] - origin[1]) * inv)
         iz = 0
@@ -86,6 +102,15 @@ def counting_sort(keys, n_cells):
         order[fill[k]] = i
         fill[k] += 1
     return order, start
+
+
+@njit(cache=True, parallel=True)
+def take(a, order):
+    """a[order] for a 1D or 2D array, in parallel (numpy's fancy indexing is serial)."""
+    out = np.empty((order.shape[0],) + a.shape[1:], dtype=a.dtype)
+    for i in prange(order.shape[0]):
+        out[i] = a[order[i]]
+    return out
 
 
 def build(x: np.ndarray, support: float, reach: int = 2):

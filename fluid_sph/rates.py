@@ -213,7 +213,7 @@ def _own(R, i):
 def _pair_sums(kernel, R, buf, m, i, pc):
     """Sums over all m neighbours buf[:m] of particle i (the gather form, used in 2D):
     (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity. pc: the pair constants (invh, wfac,
-    eta2, dd, ghc, gx, gy, gz, two_mu, ah) of _constants. kernel: a literal (see _pair)."""
+    eta2, dd, ghc, gx, gy, gz, two_mu, ah) of _pair_constants. kernel: a literal (see _pair)."""
     literally(kernel)
     invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah = pc
     xi, yi, zi, vxi, vyi, vzi, rhoi, pri, ci, iri, fluid_i = _own(R, i)
@@ -244,7 +244,7 @@ def _pair_sums(kernel, R, buf, m, i, pc):
 def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     """Pair terms of particle i with its m half-shell neighbours buf[:m] (the symmetric
     form, used in 3D). pc: the pair constants (invh, wfac, eta2, dd, ghc, gx, gy, gz,
-    two_mu, ah) of _constants: dd = 2 delta h C, two_mu = 2 mu, ah = alpha h.
+    two_mu, ah) of _pair_constants: dd = 2 delta h C, two_mu = 2 mu, ah = alpha h.
 
     Returns i's sums (a_x, a_y, a_z, drho/dt, 2 de/dt) without gravity. For each pair k
     leaves in T[:, k] what particle j receives, before the factor m_i: the acceleration
@@ -349,6 +349,53 @@ def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
     return X, Y, Z, FL, R, A
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own):
+    """As _pack, gathering from unsorted arrays: entry i of the packed (cell-ordered) arrays
+    is position x[pos_src[i]], velocity v[pos_src[i]] and the values m, rho, P/rho^2
+    (formed here from p and rho), c, kind of particle val_src[i] (pos_src = val_src without
+    symmetry images; an image takes its position from the extended x and its values from
+    the particle it copies). Returns (X, Y, Z, FL, R, A, active) with active[i] = pos_src[i]
+    < n_own (the entries whose rates are written)."""
+    n = pos_src.shape[0]
+    dim = x.shape[1]
+    X = np.empty(n + 4)
+    Y = np.empty(n + 4)
+    Z = np.empty(n + 4)
+    FL = np.empty(n + 4, dtype=np.bool_)
+    for k in range(n, n + 4):
+        X[k] = 0.0
+        Y[k] = 0.0
+        Z[k] = 0.0
+        FL[k] = False
+    R = np.empty(_NR * n + 4)
+    R[_NR * n :] = 0.0
+    A = np.empty((n, _NA))
+    active = np.empty(n, dtype=np.bool_)
+    for i in prange(n):
+        b = _NR * i
+        ip = pos_src[i]
+        iv = val_src[i]
+        active[i] = ip < n_own
+        X[i] = x[ip, 0]
+        Y[i] = x[ip, 1]
+        Z[i] = x[ip, 2] if dim == 3 else 0.0
+        fl = kind[iv] == FLUID
+        FL[i] = fl
+        for d in range(3):
+            R[b + _X + d] = x[ip, d] if d < dim else 0.0
+            R[b + _VX + d] = v[ip, d] if d < dim else 0.0
+        r = rho[iv]
+        R[b + _M] = m[iv]
+        R[b + _RHO] = r
+        R[b + _PR2] = p[iv] / (r * r)
+        R[b + _C] = c[iv]
+        R[b + _IRS] = 1.0 / r if fl else -1.0 / r
+        for k in range(_NA):
+            A[i, k] = 0.0
+    return X, Y, Z, FL, R, A, active
+
+
 @njit(cache=True, inline="always")
 def _cell_of(xi, yi, zi, origin, inv, counts, dim):
     """Cell coordinates (position - origin) / cell side and the clamped cell indices of the
@@ -373,28 +420,12 @@ def _gap(d, c, f, cell, eps):
     return 0.0
 
 
-@njit(cache=True)
-def _constants(dim, cell, h, support, wfac, mu, alpha, delta, gvec, rho0, c0):
-    """Loop constants: 1/cell, support^2, the margin for the rounding of the cell
-    assignment, and the pair constants pc = (1/h, wfac, eta^2 = 0.01 h^2, dd = 2 delta h C,
-    rho0/C^2, gravity x, y, z (z = 0 in 2D), 2 mu, alpha h)."""
-    pc = (
-        1.0 / h, wfac, 0.01 * h * h, 2.0 * delta * h * c0 if delta > 0.0 else 0.0,
-        rho0 / (c0 * c0), gvec[0], gvec[1], gvec[2] if dim == 3 else 0.0,
-        2.0 * mu if mu > 0.0 else 0.0, alpha * h if alpha > 0.0 else 0.0,
-    )  # fmt: skip
-    return 1.0 / cell, support * support, 1e-7 * cell, pc
-
-
 @njit(cache=True, parallel=True, error_model="numpy")
-def _rates_pairs(
-    xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
-    kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
-):  # fmt: skip
-    """compute_rates in the symmetric form: each pair once, tiles in colours (3D)."""
-    dim = xs.shape[1]
-    X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
-    inv, s2, eps, pc = _constants(dim, cell, h, support, wfac, mu, alpha, delta, gvec, rho0, c0)
+def _rates_pairs(X, Y, Z, FL, R, A, dim, cell_start, origin, cell, counts, reach, kernel, s2, pc):
+    """The sums A of the packed particles in the symmetric form: each pair once, tiles in
+    colours (3D). s2: support^2, pc: the pair constants of _pair_constants."""
+    inv = 1.0 / cell
+    eps = 1e-7 * cell
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
     # tiles of `reach` cell layers: outer axis z (3D) or y (2D), 2 colours; inner axis y
@@ -493,21 +524,17 @@ def _rates_pairs(
                         A[i, 2] += az
                         A[i, 3] += dr
                         A[i, 4] += 0.5 * den
-                        _scatter(A, buf, m, T, ms[i], w)
-    _finish(A, FL, active, pc[5], pc[6], pc[7], acc, drho, de)
+                        _scatter(A, buf, m, T, R[_NR * i + _M], w)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _rates_gather(
-    xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
-    kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
-):  # fmt: skip
-    """compute_rates in the gather form: each particle sums over all its neighbours and
-    writes only its own entries (2D)."""
-    n = xs.shape[0]
-    dim = xs.shape[1]
-    X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
-    inv, s2, eps, pc = _constants(dim, cell, h, support, wfac, mu, alpha, delta, gvec, rho0, c0)
+def _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                  kernel, s2, pc):  # fmt: skip
+    """The sums A of the active packed particles in the gather form: each particle sums
+    over all its neighbours and writes only its own entries (2D)."""
+    n = A.shape[0]
+    inv = 1.0 / cell
+    eps = 1e-7 * cell
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
     for c in prange(_NCHUNK):
@@ -550,7 +577,6 @@ def _rates_gather(
             A[i, 2] = az
             A[i, 3] = dr
             A[i, 4] = 0.5 * den
-    _finish(A, FL, active, pc[5], pc[6], pc[7], acc, drho, de)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -568,6 +594,29 @@ def _finish(A, FL, active, gx, gy, gz, acc, drho, de):
         acc[i, 1] = A[i, 1] + fl * gy
         if dim == 3:
             acc[i, 2] = A[i, 2] + fl * gz
+
+
+def _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0):
+    """The pair constants pc = (1/h, wfac, eta^2 = 0.01 h^2, dd = 2 delta h C, rho0/C^2,
+    gravity x, y, z (z = 0 in 2D), 2 mu, alpha h) of the loops."""
+    g = np.asarray(gvec, dtype=np.float64)
+    return (
+        1.0 / h, float(wfac), 0.01 * h * h, 2.0 * delta * h * c0 if delta > 0.0 else 0.0,
+        rho0 / (c0 * c0), float(g[0]), float(g[1]), float(g[2]) if dim == 3 else 0.0,
+        2.0 * mu if mu > 0.0 else 0.0, alpha * h if alpha > 0.0 else 0.0,
+    )  # fmt: skip
+
+
+def _sums(X, Y, Z, FL, R, A, active, dim, cell_start, grid, kernel, support, pc):
+    """Fill the per-particle sums A with the form that suits dim (see compute_rates)."""
+    origin, cell, counts, reach = grid
+    s2 = float(support) * float(support)
+    if dim == 3:
+        _rates_pairs(X, Y, Z, FL, R, A, dim, cell_start, origin, cell, counts, reach, kernel,
+                     s2, pc)  # fmt: skip
+    else:
+        _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                      kernel, s2, pc)  # fmt: skip
 
 
 def compute_rates(
@@ -591,8 +640,56 @@ def compute_rates(
     56 neighbours; the gather form in 2D, where it is about 1.15x faster at 20
     (``benchmarks/bench_rates.py``). Both give the same rates to rounding.
     """
-    form = _rates_pairs if xs.shape[1] == 3 else _rates_gather
-    form(
-        xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
-        kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
-    )  # fmt: skip
+    dim = xs.shape[1]
+    pc = _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0)
+    X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
+    _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
+          support, pc)  # fmt: skip
+    _finish(A, FL, active, pc[5], pc[6], pc[7], acc, drho, de)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _finish_indexed(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
+    """As _finish, writing entry i's rates at pos_src[i] of the unsorted outputs."""
+    dim = acc.shape[1]
+    for i in prange(A.shape[0]):
+        if not active[i]:
+            continue
+        k = pos_src[i]
+        drho[k] = A[i, 3]
+        de[k] = A[i, 4]
+        fl = 1.0 if FL[i] else 0.0
+        acc[k, 0] = A[i, 0] + fl * gx
+        acc[k, 1] = A[i, 1] + fl * gy
+        if dim == 3:
+            acc[k, 2] = A[i, 2] + fl * gz
+
+
+def compute_rates_indexed(
+    x, v, m, rho, p, c, kind, pos_src, val_src, n_own, cell_start, origin, cell, counts,
+    reach, kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+):  # fmt: skip
+    """Rates from unsorted arrays through the cell order, without sorted copies.
+
+    The same rates as :func:`compute_rates` (the same packed arrays, so to the bit for the
+    same order), with the gather into cell order done while packing and the rates written
+    back to the particles' own indices: what a step needs, with no O(N) copies between.
+
+    Args:
+        x, v: (M, dim) positions (m) and velocities (m/s) of the particles and their images,
+            in any order.
+        m, rho, p, c, kind: (K,) mass kg, density kg/m^3, pressure Pa, sound speed m/s, kind
+            (int8) of the particles an entry takes its values from.
+        pos_src: (N,) index into x, v of the cell-ordered entry i (the counting sort's
+            order); val_src: (N,) index into m, rho, p, c, kind (the same array without
+            symmetry images). n_own: rates are written for entries with pos_src < n_own.
+        cell_start, origin, cell, counts, reach: the cell list of x[pos_src].
+        kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0: as compute_rates.
+        acc: (n_own, dim) out, m/s^2; drho, de: (n_own,) out, at the entries' own indices.
+    """
+    dim = x.shape[1]
+    pc = _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0)
+    X, Y, Z, FL, R, A, active = _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own)
+    _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
+          support, pc)  # fmt: skip
+    _finish_indexed(A, FL, active, pos_src, pc[5], pc[6], pc[7], acc, drho, de)

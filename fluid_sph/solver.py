@@ -23,7 +23,7 @@ import numpy as np
 from . import boundaries, integrator, neighbours
 from .eos import EOSParams, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
-from .rates import compute_rates
+from .rates import compute_rates_indexed
 from .state import FLUID, ParticleState
 
 
@@ -69,6 +69,9 @@ class FluidConfig:
         reach: neighbour cells per support radius (1 or 2).
         threads: Numba threads for the kernels (None: all for >= 20,000 particles, else 1;
             tiny problems lose more to thread synchronisation than they gain).
+        sort_interval: put the particles in cell order every this many rates evaluations
+            (memory locality only; 0 = never; the rates find neighbours through a fresh
+            cell list every evaluation either way).
     """
 
     dim: int
@@ -90,6 +93,7 @@ class FluidConfig:
     wall_velocity: Callable[[float], np.ndarray] | None = None
     reach: int = 2
     threads: int | None = None
+    sort_interval: int = 10
 
     def __post_init__(self):
         check_range("dim", self.dim, (2, 3))
@@ -113,6 +117,11 @@ class FluidConfig:
         if not (0 < lo < 1 < hi):
             raise ValueError(f"density_range = {self.density_range} must satisfy 0 < lo < 1 < hi")
         check_range("reach", self.reach, (1, 2))
+        if not (isinstance(self.sort_interval, int | np.integer) and self.sort_interval >= 0):
+            raise ValueError(
+                f"sort_interval = {self.sort_interval!r} is outside the allowed range: an "
+                "integer >= 0 (0 = never)"
+            )
 
     @property
     def h(self) -> float:
@@ -215,14 +224,23 @@ class FluidSolver:
         pressure_and_sound_speed(s.rho, s.e, self._eos, s.p, s.c)
 
     def _sort(self):
-        """Keep the local particles in cell order (counting sort, O(N))."""
+        """Put the local particles in cell order (counting sort, O(N)), every
+        ``sort_interval`` rates evaluations.
+
+        The rates gather the particles into cell order through an index on every
+        evaluation (``rates.compute_rates_indexed``), so this order is only for memory
+        locality: particles move a fraction of dp per step, and an order a few steps old
+        reads almost as fast as a fresh one (``benchmarks/bench_rates.py`` measures it).
+        """
+        every = self.cfg.sort_interval
+        if every == 0 or self.rate_evaluations % every:
+            return
         s = self.state
         grid = neighbours.make_grid(s.x, self.cfg.support, self.cfg.reach)
         keys = np.empty(s.n, dtype=np.int64)
         neighbours.cell_index(s.x, grid.origin, grid.cell, grid.counts, keys)
         order, _ = neighbours.counting_sort(keys, grid.n_cells)
-        s.permute(order)
-        self._v_pred = np.ascontiguousarray(self._v_pred[order])
+        s.permute(order)  # _v_pred is rewritten from v and acc before every evaluation
 
     # -- verbs ---------------------------------------------------------------------------
     def compute_rates(self) -> None:
@@ -273,39 +291,25 @@ class FluidSolver:
         keys = np.empty(x.shape[0], dtype=np.int64)
         neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
         order, start = neighbours.counting_sort(keys, grid.n_cells)
-        src_idx = order if idx is None else idx[order]
-        active = order < n_own
-        xs = np.ascontiguousarray(x[order])
-        vs = np.ascontiguousarray(v[order])
-        ms = m_t[src_idx]
-        rhos = rho_t[src_idx]
-        pr2s = p_t[src_idx] / (rhos * rhos)
-        cs = c_t[src_idx]
-        kinds = kind_t[src_idx]
-        t1 = _time.perf_counter()
-        acc = np.empty_like(xs)
-        drho = np.empty(xs.shape[0])
-        de = np.empty(xs.shape[0])
-        compute_rates(
-            xs, vs, ms, rhos, pr2s, cs, kinds, active, start, grid.origin, grid.cell,
-            grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
-            cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0,
-            self.c_ref, acc, drho, de,
-        )  # fmt: skip
+        val_src = order if idx is None else neighbours.take(idx, order)
         if ghosts is None:
-            loc = order[active]
-            s.acc[loc] = acc[active]
-            s.drho[loc] = drho[active]
-            s.de[loc] = de[active]
+            acc, drho, de = s.acc, s.drho, s.de  # written in place, at the particles' indices
         else:
-            own = order < n
-            loc = order[own]
-            s.acc[loc] = acc[own]
-            s.drho[loc] = drho[own]
-            s.de[loc] = de[own]
-            gsel = active & ~own
-            fg = np.zeros((ng, cfg.dim))
-            fg[order[gsel] - n] = acc[gsel] * ms[gsel, None]
+            acc = np.empty((n_own, cfg.dim))
+            drho = np.empty(n_own)
+            de = np.empty(n_own)
+        t1 = _time.perf_counter()
+        compute_rates_indexed(
+            x, v, m_t, rho_t, p_t, c_t, kind_t, order, val_src, n_own, start, grid.origin,
+            grid.cell, grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
+            cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0, self.c_ref,
+            acc, drho, de,
+        )  # fmt: skip
+        if ghosts is not None:
+            s.acc[:] = acc[:n]
+            s.drho[:] = drho[:n]
+            s.de[:] = de[:n]
+            fg = acc[n:] * ghosts.m[:, None]
             self.ghost_forces = fg
             # work of the images on the fluid, booked with the surface's velocity
             self._ghost_power = -float(np.sum(fg * ghosts.surface_velocity))
@@ -382,9 +386,10 @@ class FluidSolver:
             wall_v = np.asarray(cfg.wall_velocity(self.time + 0.5 * dt), dtype=np.float64)
         if self._dt0 is None:
             self._dt0 = dt
-        ke, pe, ue, pw, ma2 = integrator.leapfrog(
+        ke, pe, ue, pw, ma2, suspects = integrator.leapfrog(
             s.x, s.v, s.rho, s.e, s.m, s.acc, s.drho, s.de, s.kind,
-            self._dt_prev, dt, wall_v, cfg.gvec,
+            self._dt_prev, dt, wall_v, cfg.gvec, self._rho_lo, self._rho_hi,
+            self.domain_lo, self.domain_hi,
         )  # fmt: skip
         # energy at level k, external work up to level k
         self.energy = (ke, pe, ue)
@@ -405,7 +410,7 @@ class FluidSolver:
         self.step_count += 1
         self._rates_ready = False
         self.timings["advance"] += _time.perf_counter() - t0
-        self._guard(dt)
+        self._guard(dt, suspects)
 
     def step(self) -> float:
         """One step of the fluid on its own; returns the dt taken (s)."""
@@ -419,11 +424,14 @@ class FluidSolver:
         ke, pe, ue = self.energy
         return ke + pe + ue
 
-    def _guard(self, dt: float) -> None:
+    def _guard(self, dt: float, suspects: int = 1) -> None:
         s = self.state
-        i, code = integrator.check(
-            s.x, s.v, s.rho, s.kind, self._rho_lo, self._rho_hi, self.domain_lo, self.domain_hi
-        )
+        i, code = -1, 0
+        if suspects:  # the leap-frog pass flagged a particle that may break a guard
+            i, code = integrator.check(
+                s.x, s.v, s.rho, s.kind, self._rho_lo, self._rho_hi, self.domain_lo,
+                self.domain_hi,
+            )  # fmt: skip
         if code:
             pid = int(s.pid[i])
             pos = np.array2string(s.x[i], precision=4)

@@ -71,5 +71,7 @@ class ParticleState:
 
     def permute(self, order: np.ndarray) -> None:
         """Reorder every array in place (by reassignment) with index array ``order``."""
+        from .neighbours import take  # a parallel gather (numpy's fancy indexing is serial)
+
         for f in fields(self):
-            setattr(self, f.name, np.ascontiguousarray(getattr(self, f.name)[order]))
+            setattr(self, f.name, take(np.ascontiguousarray(getattr(self, f.name)), order))

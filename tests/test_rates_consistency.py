@@ -231,3 +231,52 @@ def test_dense_cluster_grows_the_per_pair_buffers():
     ref, scales = reference(s, "cubic", h, 0.0015, 0.02, 0.1, gvec)
     got = optimised(s, "cubic", h, 0.0015, 0.02, 0.1, gvec, 2)
     check(got, ref, scales)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_indexed_rates_equal_the_sorted_ones_bit_for_bit(dim):
+    # compute_rates_indexed gathers into cell order while packing, takes the values of a
+    # symmetry image from the particle it copies, and writes back at the particles' own
+    # indices: the same packed arrays as compute_rates on sorted copies, so the same bits
+    s = scene(dim, seed=31)
+    n = s["x"].shape[0]
+    h = 1.3 * s["dp"]
+    gvec = np.zeros(3)
+    gvec[dim - 1] = -9.81
+    kid = kernel_id("cubic")
+    support = SUPPORT[kid] * h
+    wfac = sigma(kid, dim) / h ** (dim + 1)
+    n_own = int(0.9 * n)  # the last tenth plays halo entries: read, never written
+    # images of the first 50 particles mirrored in x = -0.001 (values copied from them)
+    src = np.arange(50)
+    xg = s["x"][src].copy()
+    xg[:, 0] = -0.002 - xg[:, 0]
+    vg = s["v"][src].copy()
+    vg[:, 0] *= -1.0
+    x = np.concatenate([s["x"], xg])
+    v = np.concatenate([s["v"], vg])
+    idx = np.concatenate([np.arange(n), src])
+    grid, order, start, _ = neighbours.build(x, support, 2)
+    val = idx[order]
+    pars = (kid, h, support, wfac, 0.0015, 0.02, 0.1, gvec, RHO0, C0)
+    acc_s = np.full((order.size, dim), np.nan)
+    drho_s = np.full(order.size, np.nan)
+    de_s = np.full(order.size, np.nan)
+    compute_rates(
+        np.ascontiguousarray(x[order]), np.ascontiguousarray(v[order]), s["m"][val],
+        s["rho"][val], (s["p"] / s["rho"] ** 2)[val], s["c"][val], s["kind"][val],
+        order < n_own, start, grid.origin, grid.cell, grid.counts, grid.reach, *pars,
+        acc_s, drho_s, de_s,
+    )  # fmt: skip
+    acc = np.full((n_own, dim), np.nan)
+    drho = np.full(n_own, np.nan)
+    de = np.full(n_own, np.nan)
+    rates.compute_rates_indexed(
+        x, v, s["m"], s["rho"], s["p"], s["c"], s["kind"], order, val, n_own, start,
+        grid.origin, grid.cell, grid.counts, grid.reach, *pars, acc, drho, de,
+    )  # fmt: skip
+    own = order < n_own
+    assert np.all(np.isfinite(acc)) and np.all(np.isfinite(drho)) and np.all(np.isfinite(de))
+    np.testing.assert_array_equal(acc[order[own]], acc_s[own])
+    np.testing.assert_array_equal(drho[order[own]], drho_s[own])
+    np.testing.assert_array_equal(de[order[own]], de_s[own])
