@@ -110,59 +110,32 @@ def pressure_one(rho, e, par):
 
 
 @njit(cache=True)
-def pressure_sound_one(rho, e, par):
-    """(P in Pa, sound speed sqrt(dP/drho) in m/s) of one particle, in one evaluation.
-
-    dP/drho is the exact derivative of eqs 14-15 at constant E (Gruneisen), of the Tait law
-    and of the linear law; the sound speed is floored at 0.1 C (strong expansion).
-    """
+def sound_speed_one(rho, e, par):
+    """Sound speed sqrt(dP/drho) in m/s, floored at 0.1 C (strong expansion)."""
     kind = int(par[P_ID])
     rho0 = par[P_RHO0]
     c = par[P_C]
     if kind == LINEAR:
-        return c * c * (rho - rho0) + par[P_BG], c
+        return c
     if kind == TAIT:
-        g = par[P_GAMMA]
-        b = rho0 * c * c / g
         r = rho / rho0
-        pg = r**g
-        rc = max(r, 1e-3)
-        return b * (pg - 1.0) + par[P_BG], c * rc ** (0.5 * (g - 1.0))
-    mu = rho / rho0 - 1.0
-    big_e = rho0 * e
-    g0 = par[P_G0]
-    a = par[P_A]
-    k = rho0 * c * c
-    if mu > 0.0:  # compression, eq 14: P = num / den^2 + (gamma0 + a mu) E
-        bb = 1.0 - 0.5 * g0
-        num = k * mu * (1.0 + bb * mu - 0.5 * a * mu * mu)
-        dnum = k * (1.0 + 2.0 * bb * mu - 1.5 * a * mu * mu)
-        s1 = par[P_S1] - 1.0
-        s2 = par[P_S2]
-        s3 = par[P_S3]
-        m1 = mu + 1.0
-        den = 1.0 - s1 * mu - s2 * mu * mu / m1 - s3 * mu * mu * mu / (m1 * m1)
-        dden = -s1 - s2 * mu * (mu + 2.0) / (m1 * m1) - s3 * mu * mu * (mu + 3.0) / (m1 * m1 * m1)
-        p = num / (den * den) + (g0 + a * mu) * big_e
-        dpdmu = (dnum * den - 2.0 * num * dden) / (den * den * den) + a * big_e
-    else:  # expansion, eq 15
-        p = k * mu + (g0 + a * mu) * big_e
-        dpdmu = k + a * big_e
-    dpdr = max(dpdmu / rho0, 0.01 * c * c)  # mu = rho / rho0 - 1
-    return p, np.sqrt(dpdr)
-
-
-@njit(cache=True)
-def sound_speed_one(rho, e, par):
-    """Sound speed sqrt(dP/drho) in m/s, floored at 0.1 C (strong expansion)."""
-    return pressure_sound_one(rho, e, par)[1]
+        if r < 1e-3:
+            r = 1e-3
+        return c * r ** (0.5 * (par[P_GAMMA] - 1.0))
+    d = 1e-6 * rho0
+    dpdr = (pressure_one(rho + d, e, par) - pressure_one(rho - d, e, par)) / (2.0 * d)
+    cmin2 = 0.01 * c * c
+    if dpdr < cmin2:
+        dpdr = cmin2
+    return np.sqrt(dpdr)
 
 
 @njit(cache=True, parallel=True)
 def pressure_and_sound_speed(rho, e, par, p_out, c_out):
     """Fill p_out (N,) in Pa and c_out (N,) in m/s from rho (N,) and e (N,)."""
     for i in prange(rho.shape[0]):
-        p_out[i], c_out[i] = pressure_sound_one(rho[i], e[i], par)
+        p_out[i] = pressure_one(rho[i], e[i], par)
+        c_out[i] = sound_speed_one(rho[i], e[i], par)
 
 
 def pressure(rho, e, params: EOSParams) -> np.ndarray:
