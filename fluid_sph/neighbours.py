@@ -105,12 +105,29 @@ def counting_sort(keys, n_cells):
 
 
 @njit(cache=True, parallel=True)
-def take(a, order):
-    """a[order] for a 1D or 2D array, in parallel (numpy's fancy indexing is serial)."""
-    out = np.empty((order.shape[0],) + a.shape[1:], dtype=a.dtype)
+def _take1(a, order):
+    out = np.empty(order.shape[0], dtype=a.dtype)
     for i in prange(order.shape[0]):
         out[i] = a[order[i]]
     return out
+
+
+@njit(cache=True, parallel=True)
+def _take2(a, order):
+    # element by element: a row assignment out[i] = a[k] compiles numba's shape checks and
+    # their error formatting, ~2 s of cold-start compilation per scene
+    m = a.shape[1]
+    out = np.empty((order.shape[0], m), dtype=a.dtype)
+    for i in prange(order.shape[0]):
+        k = order[i]
+        for d in range(m):
+            out[i, d] = a[k, d]
+    return out
+
+
+def take(a: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """a[order] for a 1D or 2D array, in parallel (numpy's fancy indexing is serial)."""
+    return _take1(a, order) if a.ndim == 1 else _take2(a, order)
 
 
 def build(x: np.ndarray, support: float, reach: int = 2):

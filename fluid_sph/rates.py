@@ -350,28 +350,23 @@ def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own):
-    """As _pack, gathering from unsorted arrays: entry i of the packed (cell-ordered) arrays
-    is position x[pos_src[i]], velocity v[pos_src[i]] and the values m, rho, P/rho^2
-    (formed here from p and rho), c, kind of particle val_src[i] (pos_src = val_src without
-    symmetry images; an image takes its position from the extended x and its values from
-    the particle it copies). Returns (X, Y, Z, FL, R, A, active) with active[i] = pos_src[i]
-    < n_own (the entries whose rates are written)."""
+def _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active):
+    """As _pack, gathering from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
+    R: _NR N + 4; A: (N, _NA); active: N, with N = len(pos_src)): entry i of the packed
+    (cell-ordered) arrays is position x[pos_src[i]], velocity v[pos_src[i]] and the values
+    m, rho, P/rho^2 (formed here from p and rho), c, kind of particle val_src[i] (pos_src =
+    val_src without symmetry images; an image takes its position from the extended x and its
+    values from the particle it copies); active[i] = pos_src[i] < n_own (the entries whose
+    rates are written)."""
     n = pos_src.shape[0]
     dim = x.shape[1]
-    X = np.empty(n + 4)
-    Y = np.empty(n + 4)
-    Z = np.empty(n + 4)
-    FL = np.empty(n + 4, dtype=np.bool_)
     for k in range(n, n + 4):
         X[k] = 0.0
         Y[k] = 0.0
         Z[k] = 0.0
         FL[k] = False
-    R = np.empty(_NR * n + 4)
-    R[_NR * n :] = 0.0
-    A = np.empty((n, _NA))
-    active = np.empty(n, dtype=np.bool_)
+    for k in range(_NR * n, _NR * n + 4):
+        R[k] = 0.0
     for i in prange(n):
         b = _NR * i
         ip = pos_src[i]
@@ -393,7 +388,35 @@ def _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own):
         R[b + _IRS] = 1.0 / r if fl else -1.0 / r
         for k in range(_NA):
             A[i, k] = 0.0
-    return X, Y, Z, FL, R, A, active
+
+
+class PackBuffers:
+    """The packed arrays of :func:`compute_rates_indexed`, kept between calls.
+
+    Allocating them afresh every step (25 MB for 157,000 particles in 3D) costs page faults
+    that the rates then pay: 4-6 ms a step in ``benchmarks/bench_rates.py``. They grow by
+    10 % when a call needs more entries (symmetry images vary from step to step).
+    """
+
+    def __init__(self):
+        self.capacity = 0
+
+    def views(self, n: int):
+        """(X, Y, Z, FL, R, A, active) views for n entries."""
+        if n > self.capacity:
+            cap = int(1.1 * n) + 16
+            self._x = np.empty(cap + 4)
+            self._y = np.empty(cap + 4)
+            self._z = np.empty(cap + 4)
+            self._fl = np.empty(cap + 4, dtype=np.bool_)
+            self._r = np.empty(_NR * cap + 4)
+            self._a = np.empty((cap, _NA))
+            self._act = np.empty(cap, dtype=np.bool_)
+            self.capacity = cap
+        return (
+            self._x[: n + 4], self._y[: n + 4], self._z[: n + 4], self._fl[: n + 4],
+            self._r[: _NR * n + 4], self._a[:n], self._act[:n],
+        )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
@@ -668,6 +691,7 @@ def _finish_indexed(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
 def compute_rates_indexed(
     x, v, m, rho, p, c, kind, pos_src, val_src, n_own, cell_start, origin, cell, counts,
     reach, kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
+    buffers: PackBuffers | None = None,
 ):  # fmt: skip
     """Rates from unsorted arrays through the cell order, without sorted copies.
 
@@ -686,10 +710,13 @@ def compute_rates_indexed(
         cell_start, origin, cell, counts, reach: the cell list of x[pos_src].
         kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0: as compute_rates.
         acc: (n_own, dim) out, m/s^2; drho, de: (n_own,) out, at the entries' own indices.
+        buffers: a PackBuffers kept by the caller between calls (None: allocate).
     """
     dim = x.shape[1]
     pc = _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0)
-    X, Y, Z, FL, R, A, active = _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own)
+    buffers = PackBuffers() if buffers is None else buffers
+    X, Y, Z, FL, R, A, active = buffers.views(pos_src.shape[0])
+    _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active)
     _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
           support, pc)  # fmt: skip
     _finish_indexed(A, FL, active, pos_src, pc[5], pc[6], pc[7], acc, drho, de)

@@ -23,7 +23,7 @@ import numpy as np
 from . import boundaries, integrator, neighbours
 from .eos import EOSParams, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
-from .rates import compute_rates_indexed
+from .rates import PackBuffers, compute_rates_indexed
 from .state import FLUID, ParticleState
 
 
@@ -166,6 +166,7 @@ class FluidSolver:
         self._kernel = kernel_id(config.kernel)
         self._wfac = sigma(self._kernel, config.dim) / config.h ** (config.dim + 1)
         self._v_pred = np.zeros_like(state.x)
+        self._pack = PackBuffers()  # the rates' packed arrays, reused from step to step
         self._rates_ready = False
         self._ext_power = 0.0
         self._ghost_provider = None  # set_ghost_provider: extra halo particles per evaluation
@@ -303,7 +304,7 @@ class FluidSolver:
             x, v, m_t, rho_t, p_t, c_t, kind_t, order, val_src, n_own, start, grid.origin,
             grid.cell, grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
             cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0, self.c_ref,
-            acc, drho, de,
+            acc, drho, de, self._pack,
         )  # fmt: skip
         if ghosts is not None:
             s.acc[:] = acc[:n]
