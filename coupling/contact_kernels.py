@@ -641,7 +641,7 @@ def nearest_segments(
         if j1 == j0:
             continue
         _nearest_one(
-            i,
+            np.int64(i),  # int64 when typed, uint64 in the parallel body: one compilation
             j0,
             j1,
             xp,

@@ -102,6 +102,7 @@ def cmd_run(args) -> int:
     from . import runner
 
     mod = scenes.get(args.scene)
+    runner.mark("scene-imported")
     values = resolve(mod.PARAMS, _overrides(args))
     scene = mod.build(values)
     if args.dry_run:

@@ -9,11 +9,17 @@ Outputs of a run in ``out_dir`` (rank 0 writes; every rank computes):
 * ``solid.xdmf``: solid fields, when the solid can write them.
 * ``history.png``: the main history against its references.
 * ``run.log``: what happened, with timestamps.
+
+Cold-start marker (off by default): with ``FSI_FIRST_STEP_MARK=1`` in the environment the run
+prints ``[fsi-mark] NAME EPOCH_S`` lines to stderr (``time.time()``): ``scene-imported`` (``fsi
+run``, the scene's module imported), ``run-start`` (the scene built, :func:`run` entered) and
+``first-step`` (the first time step done). ``benchmarks/bench_cold.py`` reads them.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import pathlib
 import platform
 import sys
@@ -24,6 +30,15 @@ import numpy as np
 
 from . import output
 from .scene import Probe, Scene
+
+#: FSI_FIRST_STEP_MARK set (not "" or "0"): print the cold-start markers (see the docstring)
+MARKS = os.environ.get("FSI_FIRST_STEP_MARK", "") not in ("", "0")
+
+
+def mark(name: str) -> None:
+    """Print the marker ``[fsi-mark] NAME EPOCH_S`` to stderr when FSI_FIRST_STEP_MARK is set."""
+    if MARKS:
+        print(f"[fsi-mark] {name} {time.time():.6f}", file=sys.stderr, flush=True)
 
 
 def _rank() -> int:
@@ -102,6 +117,7 @@ class _Recorder:
         self.snap_times = sorted(scene.snapshot_times) if out_dir is not None else []
         self.snap_paths: list[str] = []
         self.timings = {"gauges": 0.0, "fields": 0.0, "snapshots": 0.0}
+        self.mark_first_step = MARKS
         self.progress = output.Progress(
             scene.t_end, enabled=(progress if _rank() == 0 else False), desc=scene.name
         )
@@ -109,6 +125,9 @@ class _Recorder:
     def sample(self, probe: Probe, force: bool = False) -> None:
         if _STOP["requested"]:
             raise KeyboardInterrupt  # between steps: everything so far is consistent
+        if self.mark_first_step and probe.step > 0:
+            self.mark_first_step = False
+            mark("first-step")
         sc = self.scene
         t0 = time.perf_counter()
         if force or probe.t >= self.next_hist - 1e-12:
@@ -253,10 +272,12 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
         RunResult. A guard's stop is not raised: ``summary["status"] == "unstable"`` and
         ``summary["diagnosis"]`` says what happened; everything written so far stays.
     """
+    mark("run-start")
     out_dir = None if out_dir is None else pathlib.Path(out_dir)
     _STOP["requested"] = False
     rec = _Recorder(scene, out_dir, progress)
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     status = "completed"
     diagnosis = None
     loop_info: dict = {}
@@ -291,6 +312,7 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
             rec.log.error(str(exc))
         print(f"[fsi] {exc}", file=sys.stderr)
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - cpu0
     # last frame (also the state at which a guard stopped the run)
     t_last = scene.fluid.time if scene.fluid is not None else scene.solid.time
     try:
@@ -303,6 +325,12 @@ def run(scene: Scene, out_dir=None, progress: bool | None = None) -> RunResult:
     summary = _summary(scene, history, wall, status, diagnosis, loop_info)
     summary["output_timings_s"] = dict(rec.timings)
     summary["wall_time_shares"] = _shares(summary, wall)
+    # CPUs kept busy over the time loop: process CPU time (all threads) over wall time;
+    # with T Numba threads on T free cores the goal is close to T
+    summary["cpu_time_s"] = cpu
+    summary["cpus_busy"] = cpu / wall if wall > 0 else 0.0
+    if scene.fluid is not None:
+        summary["numba_threads"] = int(scene.fluid._threads)
     if rec.snap_paths:
         summary["snapshots"] = [pathlib.Path(p).name for p in rec.snap_paths]
     if rec.root and scene.plots is not None and len(history.get("t", [])) > 3:
