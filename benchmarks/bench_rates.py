@@ -392,8 +392,8 @@ def coupled() -> None:
     import fsi
 
     cases = [
-        ("hydrostatic-plate", dict(dim=3, t_end=0.01)),
-        ("dam-break-column", dict(t_end=0.01, snapshot_times="")),
+        ("hydrostatic-plate", dict(dim=3, t_end=0.05, snapshot_times="none")),
+        ("dam-break-column", dict(t_end=0.05, snapshot_times="none")),
     ]
     for name, kw in cases:
         with _tf.TemporaryDirectory() as d:
@@ -406,6 +406,13 @@ def coupled() -> None:
             f"coupled {name} ({sm.get('particles', {}).get('total', '?')} particles, "
             f"{sm.get('fluid_steps', '?')} steps, {wall:.1f} s with start-up): "
             + ", ".join(f"{k} {100 * v:.1f} %" for k, v in shares.items())
+        )
+        ot = sm.get("output_timings_s", {})
+        w = sm.get("wall_time_s", 0.0) or 1.0
+        print(
+            "  gauges and output: "
+            + ", ".join(f"{k} {v:.2f} s ({100 * v / w:.1f} %)" for k, v in ot.items())
+            + " (fields: the XDMF frames, at t = 0, every field_interval and at the end)"
         )
         sys.stdout.flush()
 

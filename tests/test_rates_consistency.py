@@ -280,3 +280,34 @@ def test_indexed_rates_equal_the_sorted_ones_bit_for_bit(dim):
     np.testing.assert_array_equal(acc[order[own]], acc_s[own])
     np.testing.assert_array_equal(drho[order[own]], drho_s[own])
     np.testing.assert_array_equal(de[order[own]], de_s[own])
+
+
+def test_pack_buffers_reused_across_sizes_give_the_same_rates():
+    # the solver keeps one PackBuffers for the run; the entry count changes from step to step
+    # (symmetry images): a larger call grows the buffers, a smaller one takes views of them,
+    # and the rates must be those of fresh arrays, bit for bit
+    s = scene(3, seed=41)
+    h = 1.3 * s["dp"]
+    gvec = np.array([0.0, 0.0, -9.81])
+    kid = kernel_id("cubic")
+    support = SUPPORT[kid] * h
+    pars = (kid, h, support, sigma(kid, 3) / h**4, 0.0015, 0.02, 0.1, gvec, RHO0, C0)
+    buffers = rates.PackBuffers()
+    n = s["x"].shape[0]
+    for count in (n // 3, n, n // 2):  # grow, grow, shrink
+        x = np.ascontiguousarray(s["x"][:count])
+        grid, order, start, _ = neighbours.build(x, support, 2)
+        out = []
+        for buf in (None, buffers):
+            acc = np.empty((count, 3))
+            drho = np.empty(count)
+            de = np.empty(count)
+            rates.compute_rates_indexed(
+                x, s["v"][:count], s["m"], s["rho"], s["p"], s["c"], s["kind"], order, order,
+                count, start, grid.origin, grid.cell, grid.counts, grid.reach, *pars, acc,
+                drho, de, buf,
+            )  # fmt: skip
+            out.append((acc, drho, de))
+        for a, b in zip(*out, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert buffers.capacity >= n
