@@ -130,9 +130,56 @@ def sound_speed_one(rho, e, par):
     return np.sqrt(dpdr)
 
 
+@njit(cache=True, inline="always")
+def _gruneisen(rho, e, rho0, k, bb, ha, s1m, s2, s3, g0, a):
+    """Eqs 14-15 exactly as pressure_one evaluates them (the same operations in the same
+    order, so the same bits), with both branches formed and one selected: no branch, so
+    that the loop over particles vectorises. k = rho0 C^2, bb = 1 - gamma0/2, ha = a/2,
+    s1m = S1 - 1."""
+    mu = rho / rho0 - 1.0
+    big_e = rho0 * e
+    gam_e = (g0 + a * mu) * big_e
+    m1 = mu + 1.0
+    num = k * mu * (1.0 + bb * mu - ha * mu * mu)
+    den = 1.0 - s1m * mu - s2 * mu * mu / m1
+    den -= s3 * mu * mu * mu / (m1 * m1)
+    comp = num / (den * den) + gam_e
+    expa = k * mu + gam_e
+    return comp if mu > 0.0 else expa
+
+
 @njit(cache=True, parallel=True)
 def pressure_and_sound_speed(rho, e, par, p_out, c_out):
-    """Fill p_out (N,) in Pa and c_out (N,) in m/s from rho (N,) and e (N,)."""
+    """Fill p_out (N,) in Pa and c_out (N,) in m/s from rho (N,) and e (N,).
+
+    Gruneisen gets a loop of its own without branches (``_gruneisen``: 3 evaluations of eqs
+    14-15 a particle for the pressure and the central difference of the sound speed, the
+    same bits as ``pressure_one`` / ``sound_speed_one``, about 3x faster); the other laws go
+    through the per-particle functions.
+    """
+    if int(par[P_ID]) == GRUNEISEN:
+        rho0 = par[P_RHO0]
+        c = par[P_C]
+        k = rho0 * c * c
+        bb = 1.0 - 0.5 * par[P_G0]
+        ha = 0.5 * par[P_A]
+        s1m = par[P_S1] - 1.0
+        s2 = par[P_S2]
+        s3 = par[P_S3]
+        g0 = par[P_G0]
+        a = par[P_A]
+        d = 1e-6 * rho0
+        two_d = 2.0 * d
+        cmin2 = 0.01 * c * c
+        for i in prange(rho.shape[0]):
+            r = rho[i]
+            ei = e[i]
+            p_out[i] = _gruneisen(r, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
+            hi = _gruneisen(r + d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
+            lo = _gruneisen(r - d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
+            dpdr = (hi - lo) / two_d
+            c_out[i] = np.sqrt(max(dpdr, cmin2))
+        return
     for i in prange(rho.shape[0]):
         p_out[i] = pressure_one(rho[i], e[i], par)
         c_out[i] = sound_speed_one(rho[i], e[i], par)

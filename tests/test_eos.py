@@ -255,3 +255,23 @@ def test_sound_speed_floor_in_strong_expansion():
 def test_bad_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         EOSParams(**kwargs)
+
+
+@pytest.mark.parametrize("params", [GRU, GRU_S])
+def test_vectorised_gruneisen_loop_is_the_scalar_law_bit_for_bit(params):
+    """pressure_and_sound_speed runs Gruneisen through a branch-free loop of its own; it must
+    give exactly pressure_one and sound_speed_one (the solver's results, and the figures
+    measured with them, depend on those bits: see the default dam break in the README)."""
+    from fluid_sph.eos import pressure_and_sound_speed, pressure_one, sound_speed_one
+
+    rng = np.random.default_rng(3)
+    rho = np.concatenate([rng.uniform(500.0, 2000.0, 500), [1000.0, 1000.0 + 1e-9, 999.9995]])
+    e = rng.uniform(-300.0, 1200.0, rho.size)
+    par = params.array()
+    p = np.empty_like(rho)
+    c = np.empty_like(rho)
+    pressure_and_sound_speed(rho, e, par, p, c)
+    p_ref = np.array([pressure_one(r, x, par) for r, x in zip(rho, e, strict=True)])
+    c_ref = np.array([sound_speed_one(r, x, par) for r, x in zip(rho, e, strict=True)])
+    np.testing.assert_array_equal(p, p_ref)
+    np.testing.assert_array_equal(c, c_ref)
