@@ -131,13 +131,10 @@ if _path:
 
 
 def cpu_model() -> str:
-    try:
-        for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    """The CPU's model name (fsi.dryrun's reading of /proc/cpuinfo)."""
+    from fsi.dryrun import cpu_model as model
+
+    return model()
 
 
 def scene_names() -> list[str]:

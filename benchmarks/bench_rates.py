@@ -31,6 +31,12 @@ the split of the step (search: order, EOS and cell list; rates; advance: leap-fr
 guards; dt: the stable step). ``--sort-ab`` times the step with the particles put in cell
 order every evaluation, every 10 (the default) and never.
 
+``--real-run`` runs the 3D dam break of ``fsi run dam-break --dim 3 --dp 0.012`` (144,447
+particles) for 0.02 s through the runner, compiled beforehand, and prints its time per step
+and the CPUs it kept busy (process CPU time over wall time; goal 1.8 of 2). Each block also
+times the EOS (Gruneisen, the solver's vectorised loop) against the per-particle functions
+it replaces.
+
 ``--curve`` times the full 3D step from about 20,000 to 1,000,000 particles (``--sizes``) and
 prints the time per particle per step against its mean (goal: within +-20 %), with a PNG
 (``--png``). ``--coupled`` runs the coupled 3D scenes for a few steps (the hydrostatic plate's
@@ -80,21 +86,19 @@ def _parse(argv):
     )  # fmt: skip
     ap.add_argument("--png", default="step_cost_vs_n.png", help="figure of --curve")
     ap.add_argument("--coupled", action="store_true", help="split of coupled 3D scene steps")
+    ap.add_argument(
+        "--real-run", action="store_true",
+        help="a real run: fsi's 3D dam break at dp 0.012 (144,447 particles) for 0.02 s, "
+        "its time per step and the CPUs it keeps busy",
+    )  # fmt: skip
     return ap.parse_args(argv)
 
 
 def cpu_model() -> str:
-    """The CPU's model name (Linux /proc/cpuinfo), or the platform's processor string."""
-    import platform
+    """The CPU's model name (the one fsi.dryrun records with its throughput)."""
+    from fsi.dryrun import cpu_model as model
 
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+    return model()
 
 
 def main(argv=None) -> None:
@@ -122,6 +126,8 @@ def main(argv=None) -> None:
         curve([int(v) for v in a.sizes.split(",")], a, threads)
     if a.coupled:
         coupled()
+    if a.real_run:
+        real_run()
 
 
 # ------------------------------------------------------------------------------------------
@@ -167,36 +173,44 @@ def make_state(n: int, dim: int, threads: int, seed: int = 1):
 
 
 def prepare(state, cfg):
-    """Neighbour search + gathering into cell order; returns the compute_rates arguments."""
+    """Neighbour search + gathering into cell order.
+
+    Returns (args, plain, grid, out): the compute_rates arguments on the cell-ordered copies
+    (the index is then the identity: the state right after the solver's sort), the plain
+    loop's arguments on the same copies, the grid, and compute_rates' outputs (acc, drho, de).
+    """
     import numpy as np
 
     from fluid_sph import neighbours
-    from fluid_sph.kernels import kernel_id, sigma
+    from fluid_sph.kernels import kernel_id
+    from fluid_sph.kernels import sigma as ksigma
+    from fluid_sph.rates import PackBuffers
 
     x = state.x
+    n = x.shape[0]
     grid = neighbours.make_grid(x, cfg.support, cfg.reach)
-    keys = np.empty(x.shape[0], dtype=np.int64)
+    keys = np.empty(n, dtype=np.int64)
     neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
     order, start = neighbours.counting_sort(keys, grid.n_cells)
     xs = np.ascontiguousarray(x[order])
     vs = np.ascontiguousarray(state.v[order])
     ms = state.m[order]
     rhos = state.rho[order]
-    pr2s = state.p[order] / (rhos * rhos)
+    ps = state.p[order]
     cs = state.c[order]
     kinds = state.kind[order]
-    active = np.ones(x.shape[0], dtype=np.bool_)
     k = kernel_id(cfg.kernel)
-    wfac = sigma(k, cfg.dim) / cfg.h ** (cfg.dim + 1)
-    acc = np.empty_like(xs)
-    drho = np.empty(x.shape[0])
-    de = np.empty(x.shape[0])
-    args = (
-        xs, vs, ms, rhos, pr2s, cs, kinds, active, start, grid.origin, grid.cell,
-        grid.counts, grid.reach, k, cfg.h, cfg.support, wfac, cfg.viscosity, cfg.alpha,
-        cfg.delta, cfg.gvec, cfg.eos.rho0, cfg.eos.sound_speed, acc, drho, de,
+    wfac = ksigma(k, cfg.dim) / cfg.h ** (cfg.dim + 1)
+    common = (
+        start, grid.origin, grid.cell, grid.counts, grid.reach, k, cfg.h, cfg.support, wfac,
+        cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0, cfg.eos.sound_speed,
     )  # fmt: skip
-    return args, grid
+    out = (np.empty_like(xs), np.empty(n), np.empty(n))
+    ident = np.arange(n)
+    args = (xs, vs, ms, rhos, ps, cs, kinds, ident, ident, n, *common, *out, PackBuffers())
+    active = np.ones(n, dtype=np.bool_)
+    plain = (xs, vs, ms, rhos, ps / (rhos * rhos), cs, kinds, active, *common)
+    return args, plain, grid, out
 
 
 # ------------------------------------------------------------------------------------------
@@ -228,12 +242,12 @@ def bench(n: int, dim: int, a, threads: int) -> None:
     state, cfg = make_state(n, dim, threads)
     pressure_and_sound_speed(state.rho, state.e, cfg.eos.array(), state.p, state.c)
     npart = state.n
-    args, grid = prepare(state, cfg)
+    args, plain, grid, out_opt = prepare(state, cfg)
     t0 = time.perf_counter()
     compute_rates(*args)
     t_first = time.perf_counter() - t0
     med, best, cpu = timed(lambda: compute_rates(*args), a.repeat)
-    xs, start = args[0], args[8]
+    xs, start = plain[0], plain[8]
     nb = neighbours.count_neighbours(
         xs, start, grid.origin, grid.cell, grid.counts, grid.reach, cfg.support
     )
@@ -259,15 +273,14 @@ def bench(n: int, dim: int, a, threads: int) -> None:
     )
 
     if a.baseline:
-        out = [np.empty_like(args[23]), np.empty_like(args[24]), np.empty_like(args[25])]
-        bargs = args[:23] + tuple(out)
+        out = [np.empty_like(a_) for a_ in out_opt]
+        bargs = plain + tuple(out)
         t0 = time.perf_counter()
         plain_rates(*bargs)
         t_pf = time.perf_counter() - t0
         med_p, best_p, cpu_p = timed(lambda: plain_rates(*bargs), a.repeat)
         dev = [
-            float(np.abs(p - q).max() / np.abs(p).max())
-            for p, q in zip(out, args[23:], strict=True)
+            float(np.abs(p - q).max() / np.abs(p).max()) for p, q in zip(out, out_opt, strict=True)
         ]
         print(
             f"  baseline (plain gather loop): {npart / med_p / threads:.4g} particle "
@@ -277,8 +290,14 @@ def bench(n: int, dim: int, a, threads: int) -> None:
             f"drho {dev[1]:.1e}, de {dev[2]:.1e}"
         )
 
+    eos_t, eos_plain_t = eos_timing(state, cfg, a.repeat)
+    print(
+        f"  EOS (Gruneisen pressure and sound speed, {npart} particles): {eos_t * 1e3:.2f} ms, "
+        f"per-particle functions {eos_plain_t * 1e3:.2f} ms ({eos_plain_t / eos_t:.1f}x)"
+    )
+
     def search_and_rates():
-        aa, _ = prepare(state, cfg)
+        aa = prepare(state, cfg)[0]
         compute_rates(*aa)
 
     med_s, _, _ = timed(search_and_rates, a.repeat)
@@ -335,6 +354,51 @@ def step_timing(solver, steps: int):
     parts = [(k, (solver.timings[k] - t0[k]) / steps) for k in ("search", "rates", "advance")]
     parts.append(("dt and the rest", max(sum(walls) / steps - sum(v for _, v in parts), 0.0)))
     return statistics.median(walls), parts
+
+
+def eos_timing(state, cfg, repeat: int):
+    """(median s of eos.pressure_and_sound_speed, median s of a prange loop over the scalar
+    pressure_one / sound_speed_one) on the block's densities and energies."""
+    import numpy as np
+    from numba import njit, prange
+
+    from fluid_sph.eos import pressure_and_sound_speed, pressure_one, sound_speed_one
+
+    @njit(parallel=True)
+    def scalar_loop(rho, e, par, p, c):
+        for i in prange(rho.shape[0]):
+            p[i] = pressure_one(rho[i], e[i], par)
+            c[i] = sound_speed_one(rho[i], e[i], par)
+
+    par = cfg.eos.array()
+    p = np.empty(state.n)
+    c = np.empty(state.n)
+    pressure_and_sound_speed(state.rho, state.e, par, p, c)
+    scalar_loop(state.rho, state.e, par, p, c)
+    t_vec, _, _ = timed(lambda: pressure_and_sound_speed(state.rho, state.e, par, p, c), repeat)
+    t_sc, _, _ = timed(lambda: scalar_loop(state.rho, state.e, par, p, c), repeat)
+    return t_vec, t_sc
+
+
+def real_run() -> None:
+    """fsi's 3D dam break at dp 0.012 m for 0.02 s through the runner (compiled first)."""
+    from fsi import runner
+    from fsi.api import build_scene
+
+    sc = build_scene("dam-break", dim=3, dp=0.012, t_end=0.02, snapshot_times="none",
+                     field_interval=0.0)  # fmt: skip
+    sc.fluid.step()  # compiles the kernels outside the timing
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    runner.run(sc, None, progress=False)
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    steps = sc.fluid.step_count - 1
+    print(
+        f"real run (fsi dam-break, 3D, dp 0.012 m, {sc.fluid.state.n} particles, {steps} "
+        f"steps): {wall / steps * 1e3:.1f} ms/step, {cpu / wall:.2f} CPUs busy (goal >= 1.8 "
+        f"of 2), {sc.fluid._threads} Numba thread(s)"
+    )
 
 
 def curve(sizes, a, threads: int) -> None:

@@ -24,9 +24,9 @@ eta^2 = 0.01 h^2. Boundary (wall) particles get drho/dt and de/dt from fluid nei
 (no gravity), which the integrator does not apply but which sums to the fluid force on a
 wall or structure. Wall-wall pairs are skipped.
 
-All arrays are in cell order ("local + halo"); rates are written for entries whose
-``active`` flag is set (local particles). Halo entries take part in the pairs but their
-own rates are neither complete nor written.
+The particles ("local + halo") come in any order with the counting sort's index into cell
+order; rates are written for the local entries (index < n_own), at their own indices. Halo
+entries take part in the pairs but their own rates are neither complete nor written.
 
 Implementation (for speed; the physics is that of the plain gather loop in
 ``benchmarks/bench_rates.py``, to rounding):
@@ -42,7 +42,7 @@ Implementation (for speed; the physics is that of the plain gather loop in
    layers in z by ``reach`` rows in y, taken in 6 colours (z-tile mod 2, y-tile mod 3),
    never write the same particle within one colour. Each colour is one parallel loop over
    its tiles. The order of the sums does not depend on the number of threads.
-3. Inputs are packed once into a record per particle (``_NR`` float64: position,
+3. Inputs are gathered through the index and packed once into a record per particle (``_NR`` float64: position,
    velocity, m, rho, P/rho^2, c, and 1/rho, negative for walls) and into x/y/z arrays for
    the search; in 2D z = v_z = 0.
 4. The search tests 4 candidates at a time with one vector compare (``fluid_sph.simd``)
@@ -311,53 +311,16 @@ def _scatter(A, buf, m, T, mi, w):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _pack(xs, vs, ms, rhos, pr2s, cs, kinds):
-    """Packed copies: x/y/z for the search (padded for the blocks of 4), fluid flags, the
-    records for the pair terms (padded for simd's gather4), and zeroed per-particle sums
-    A (N, _NA)."""
-    n = xs.shape[0]
-    dim = xs.shape[1]
-    X = np.empty(n + 4)
-    Y = np.empty(n + 4)
-    Z = np.empty(n + 4)
-    FL = np.empty(n + 4, dtype=np.bool_)
-    for k in range(n, n + 4):
-        X[k] = 0.0
-        Y[k] = 0.0
-        Z[k] = 0.0
-        FL[k] = False
-    R = np.empty(_NR * n + 4)  # + the 3 float64 that simd's gather4 reads past a record
-    R[_NR * n :] = 0.0
-    A = np.empty((n, _NA))
-    for i in prange(n):
-        b = _NR * i
-        X[i] = xs[i, 0]
-        Y[i] = xs[i, 1]
-        Z[i] = xs[i, 2] if dim == 3 else 0.0
-        fl = kinds[i] == FLUID
-        FL[i] = fl
-        for d in range(3):
-            R[b + _X + d] = xs[i, d] if d < dim else 0.0
-            R[b + _VX + d] = vs[i, d] if d < dim else 0.0
-        R[b + _M] = ms[i]
-        R[b + _RHO] = rhos[i]
-        R[b + _PR2] = pr2s[i]
-        R[b + _C] = cs[i]
-        R[b + _IRS] = 1.0 / rhos[i] if fl else -1.0 / rhos[i]
-        for k in range(_NA):
-            A[i, k] = 0.0
-    return X, Y, Z, FL, R, A
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active):
-    """As _pack, gathering from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
+def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active):
+    """Packed copies for the loops, gathered from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
     R: _NR N + 4; A: (N, _NA); active: N, with N = len(pos_src)): entry i of the packed
     (cell-ordered) arrays is position x[pos_src[i]], velocity v[pos_src[i]] and the values
     m, rho, P/rho^2 (formed here from p and rho), c, kind of particle val_src[i] (pos_src =
     val_src without symmetry images; an image takes its position from the extended x and its
     values from the particle it copies); active[i] = pos_src[i] < n_own (the entries whose
-    rates are written)."""
+    rates are written). X, Y, Z: positions for the search, padded for its blocks of 4; FL:
+    fluid flags; R: the records for the pair terms (padded for simd's gather4); A: zeroed
+    per-particle sums."""
     n = pos_src.shape[0]
     dim = x.shape[1]
     for k in range(n, n + 4):
@@ -391,7 +354,7 @@ def _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL
 
 
 class PackBuffers:
-    """The packed arrays of :func:`compute_rates_indexed`, kept between calls.
+    """The packed arrays of :func:`compute_rates`, kept between calls.
 
     Allocating them afresh every step (25 MB for 157,000 particles in 3D) costs page faults
     that the rates then pay: 4-6 ms a step in ``benchmarks/bench_rates.py``. They grow by
@@ -602,23 +565,6 @@ def _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, coun
             A[i, 4] = 0.5 * den
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _finish(A, FL, active, gx, gy, gz, acc, drho, de):
-    """Rates of the active entries from the sums A; gravity for fluid particles. Walls get
-    the fluid force per unit wall mass, no gravity (they are not integrated)."""
-    dim = acc.shape[1]
-    for i in prange(A.shape[0]):
-        if not active[i]:
-            continue
-        drho[i] = A[i, 3]
-        de[i] = A[i, 4]
-        fl = 1.0 if FL[i] else 0.0
-        acc[i, 0] = A[i, 0] + fl * gx
-        acc[i, 1] = A[i, 1] + fl * gy
-        if dim == 3:
-            acc[i, 2] = A[i, 2] + fl * gz
-
-
 def _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0):
     """The pair constants pc = (1/h, wfac, eta^2 = 0.01 h^2, dd = 2 delta h C, rho0/C^2,
     gravity x, y, z (z = 0 in 2D), 2 mu, alpha h) of the loops."""
@@ -642,38 +588,11 @@ def _sums(X, Y, Z, FL, R, A, active, dim, cell_start, grid, kernel, support, pc)
                       kernel, s2, pc)  # fmt: skip
 
 
-def compute_rates(
-    xs, vs, ms, rhos, pr2s, cs, kinds, active, cell_start, origin, cell, counts, reach,
-    kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
-):  # fmt: skip
-    """Rates of every active particle, written at the same (sorted) index.
-
-    Args:
-        xs, vs: (N, dim) positions (m) and velocities (m/s), in cell order.
-        ms, rhos: (N,) mass (kg), density (kg/m^3). pr2s: (N,) P/rho^2. cs: (N,) sound speed.
-        kinds: (N,) int8, 0 = fluid, >0 = boundary. active: (N,) bool, write rates for these.
-        cell_start: (n_cells + 1,) from the counting sort. origin (3,), cell (m), counts (3,).
-        reach: cells per support radius. kernel: kernel id. h: smoothing length (m).
-        support: support radius (m). wfac: sigma_d / h^(dim+1).
-        mu: dynamic viscosity Pa s. alpha: artificial viscosity. delta: density diffusion.
-        gvec: (3,) gravity m/s^2. rho0, c0: reference density and sound speed.
-        acc: (N, dim) out, m/s^2. drho: (N,) out, kg/m^3/s. de: (N,) out, J/kg/s.
-
-    The symmetric form (each pair once) is used in 3D, where it is about 1.2x faster at
-    56 neighbours; the gather form in 2D, where it is about 1.15x faster at 20
-    (``benchmarks/bench_rates.py``). Both give the same rates to rounding.
-    """
-    dim = xs.shape[1]
-    pc = _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0)
-    X, Y, Z, FL, R, A = _pack(xs, vs, ms, rhos, pr2s, cs, kinds)
-    _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
-          support, pc)  # fmt: skip
-    _finish(A, FL, active, pc[5], pc[6], pc[7], acc, drho, de)
-
-
 @njit(cache=True, parallel=True, error_model="numpy")
-def _finish_indexed(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
-    """As _finish, writing entry i's rates at pos_src[i] of the unsorted outputs."""
+def _finish(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
+    """Rates of the active entries from the sums A, written at pos_src[i] of the unsorted
+    outputs; gravity for fluid particles. Walls get the fluid force per unit wall mass, no
+    gravity (they are not integrated)."""
     dim = acc.shape[1]
     for i in prange(A.shape[0]):
         if not active[i]:
@@ -688,35 +607,42 @@ def _finish_indexed(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
             acc[k, 2] = A[i, 2] + fl * gz
 
 
-def compute_rates_indexed(
+def compute_rates(
     x, v, m, rho, p, c, kind, pos_src, val_src, n_own, cell_start, origin, cell, counts,
     reach, kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
     buffers: PackBuffers | None = None,
 ):  # fmt: skip
-    """Rates from unsorted arrays through the cell order, without sorted copies.
-
-    The same rates as :func:`compute_rates` (the same packed arrays, so to the bit for the
-    same order), with the gather into cell order done while packing and the rates written
-    back to the particles' own indices: what a step needs, with no O(N) copies between.
+    """Rates of the particles, gathered into cell order through an index, written back at
+    the particles' own indices (no sorted copies between the cell list and the loops).
 
     Args:
         x, v: (M, dim) positions (m) and velocities (m/s) of the particles and their images,
             in any order.
         m, rho, p, c, kind: (K,) mass kg, density kg/m^3, pressure Pa, sound speed m/s, kind
-            (int8) of the particles an entry takes its values from.
+            (int8, 0 = fluid, >0 = boundary) of the particles an entry takes its values from.
         pos_src: (N,) index into x, v of the cell-ordered entry i (the counting sort's
             order); val_src: (N,) index into m, rho, p, c, kind (the same array without
-            symmetry images). n_own: rates are written for entries with pos_src < n_own.
-        cell_start, origin, cell, counts, reach: the cell list of x[pos_src].
-        kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0: as compute_rates.
-        acc: (n_own, dim) out, m/s^2; drho, de: (n_own,) out, at the entries' own indices.
+            symmetry images). n_own: rates are written for the entries with pos_src < n_own
+            (the others are halo entries: read, never written).
+        cell_start: (n_cells + 1,) from the counting sort of x[pos_src]. origin (3,), cell
+            (m), counts (3,), reach (cells per support radius): its grid.
+        kernel: kernel id. h: smoothing length (m). support: support radius (m).
+        wfac: sigma_d / h^(dim+1). mu: dynamic viscosity Pa s. alpha: artificial viscosity.
+        delta: density diffusion. gvec: (3,) gravity m/s^2. rho0, c0: reference density and
+            sound speed.
+        acc: (n_own, dim) out, m/s^2; drho: (n_own,) out, kg/m^3/s; de: (n_own,) out, J/kg/s,
+            at the entries' own indices (pos_src).
         buffers: a PackBuffers kept by the caller between calls (None: allocate).
+
+    The symmetric form (each pair once) is used in 3D, where it is about 1.2x faster at
+    56 neighbours; the gather form in 2D, where it is about 1.15x faster at 20
+    (``benchmarks/bench_rates.py``). Both give the same rates to rounding.
     """
     dim = x.shape[1]
     pc = _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0)
     buffers = PackBuffers() if buffers is None else buffers
     X, Y, Z, FL, R, A, active = buffers.views(pos_src.shape[0])
-    _pack_indexed(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active)
+    _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active)
     _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
           support, pc)  # fmt: skip
-    _finish_indexed(A, FL, active, pos_src, pc[5], pc[6], pc[7], acc, drho, de)
+    _finish(A, FL, active, pos_src, pc[5], pc[6], pc[7], acc, drho, de)

@@ -20,10 +20,9 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from . import boundaries, integrator, neighbours
+from . import boundaries, integrator, neighbours, rates
 from .eos import EOSParams, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
-from .rates import PackBuffers, compute_rates_indexed
 from .state import FLUID, ParticleState
 
 
@@ -166,7 +165,7 @@ class FluidSolver:
         self._kernel = kernel_id(config.kernel)
         self._wfac = sigma(self._kernel, config.dim) / config.h ** (config.dim + 1)
         self._v_pred = np.zeros_like(state.x)
-        self._pack = PackBuffers()  # the rates' packed arrays, reused from step to step
+        self._pack = rates.PackBuffers()  # the rates' packed arrays, reused from step to step
         self._rates_ready = False
         self._ext_power = 0.0
         self._ghost_provider = None  # set_ghost_provider: extra halo particles per evaluation
@@ -229,7 +228,7 @@ class FluidSolver:
         ``sort_interval`` rates evaluations.
 
         The rates gather the particles into cell order through an index on every
-        evaluation (``rates.compute_rates_indexed``), so this order is only for memory
+        evaluation (``rates.compute_rates``), so this order is only for memory
         locality: particles move a fraction of dp per step, and an order a few steps old
         reads almost as fast as a fresh one (``benchmarks/bench_rates.py`` measures it).
         """
@@ -300,7 +299,7 @@ class FluidSolver:
             drho = np.empty(n_own)
             de = np.empty(n_own)
         t1 = _time.perf_counter()
-        compute_rates_indexed(
+        rates.compute_rates(
             x, v, m_t, rho_t, p_t, c_t, kind_t, order, val_src, n_own, start, grid.origin,
             grid.cell, grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
             cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0, self.c_ref,

@@ -102,29 +102,32 @@ def reference(s, kernel, h, mu, alpha, delta, gvec):
 
 
 def optimised(s, kernel, h, mu, alpha, delta, gvec, reach):
-    x, v, m, rho, p, c, kind, active = (
-        s[k] for k in ("x", "v", "m", "rho", "p", "c", "kind", "active")
-    )
+    """compute_rates on the scene as the solver calls it: unsorted arrays, the counting sort's
+    index, rates written for the first n_own entries (here the active particles, put first)
+    at their own indices; NaN for the inactive (halo) ones."""
+    active = s["active"]
+    perm = np.concatenate([np.flatnonzero(active), np.flatnonzero(~active)])
+    x, v, m, rho, p, c, kind = (s[k][perm] for k in ("x", "v", "m", "rho", "p", "c", "kind"))
     n, dim = x.shape
+    n_own = int(active.sum())
     kid = kernel_id(kernel)
     support = SUPPORT[kid] * h
     grid, order, start, _ = neighbours.build(x, support, reach)
-    xs = np.ascontiguousarray(x[order])
-    vs = np.ascontiguousarray(v[order])
-    acc = np.full((n, dim), np.nan)
-    drho = np.full(n, np.nan)
-    de = np.full(n, np.nan)
+    acc = np.empty((n_own, dim))
+    drho = np.empty(n_own)
+    de = np.empty(n_own)
     compute_rates(
-        xs, vs, m[order], rho[order], (p / rho**2)[order], c[order], kind[order], active[order],
-        start, grid.origin, grid.cell, grid.counts, grid.reach, kid, h, support,
-        sigma(kid, dim) / h ** (dim + 1), mu, alpha, delta, gvec, RHO0, C0, acc, drho, de,
+        x, v, m, rho, p, c, kind, order, order, n_own, start, grid.origin, grid.cell,
+        grid.counts, grid.reach, kid, h, support, sigma(kid, dim) / h ** (dim + 1), mu, alpha,
+        delta, gvec, RHO0, C0, acc, drho, de,
     )  # fmt: skip
-    out_acc = np.empty_like(acc)
-    out_drho = np.empty_like(drho)
-    out_de = np.empty_like(de)
-    out_acc[order] = acc
-    out_drho[order] = drho
-    out_de[order] = de
+    out_acc = np.full((n, dim), np.nan)
+    out_drho = np.full(n, np.nan)
+    out_de = np.full(n, np.nan)
+    own = perm[:n_own]
+    out_acc[own] = acc
+    out_drho[own] = drho
+    out_de[own] = de
     return out_acc, out_drho, out_de
 
 
@@ -234,10 +237,10 @@ def test_dense_cluster_grows_the_per_pair_buffers():
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_indexed_rates_equal_the_sorted_ones_bit_for_bit(dim):
-    # compute_rates_indexed gathers into cell order while packing, takes the values of a
-    # symmetry image from the particle it copies, and writes back at the particles' own
-    # indices: the same packed arrays as compute_rates on sorted copies, so the same bits
+def test_images_take_their_values_from_the_particles_they_copy(dim):
+    # symmetry images: positions and velocities from the extended x, v; mass, density,
+    # pressure, sound speed and kind through val_src from the particle each copies. Against
+    # the all-pairs reference on the scene with the images written out in full
     s = scene(dim, seed=31)
     n = s["x"].shape[0]
     h = 1.3 * s["dp"]
@@ -245,10 +248,8 @@ def test_indexed_rates_equal_the_sorted_ones_bit_for_bit(dim):
     gvec[dim - 1] = -9.81
     kid = kernel_id("cubic")
     support = SUPPORT[kid] * h
-    wfac = sigma(kid, dim) / h ** (dim + 1)
     n_own = int(0.9 * n)  # the last tenth plays halo entries: read, never written
-    # images of the first 50 particles mirrored in x = -0.001 (values copied from them)
-    src = np.arange(50)
+    src = np.arange(50)  # images of the first 50 particles mirrored in x = -0.001
     xg = s["x"][src].copy()
     xg[:, 0] = -0.002 - xg[:, 0]
     vg = s["v"][src].copy()
@@ -256,30 +257,22 @@ def test_indexed_rates_equal_the_sorted_ones_bit_for_bit(dim):
     x = np.concatenate([s["x"], xg])
     v = np.concatenate([s["v"], vg])
     idx = np.concatenate([np.arange(n), src])
+    full = {k: s[k][idx] for k in ("m", "rho", "p", "c", "kind")}
+    full.update(x=x, v=v, active=np.arange(n + src.size) < n_own)
+    ref, scales = reference(full, "cubic", h, 0.0015, 0.02, 0.1, gvec)
     grid, order, start, _ = neighbours.build(x, support, 2)
-    val = idx[order]
-    pars = (kid, h, support, wfac, 0.0015, 0.02, 0.1, gvec, RHO0, C0)
-    acc_s = np.full((order.size, dim), np.nan)
-    drho_s = np.full(order.size, np.nan)
-    de_s = np.full(order.size, np.nan)
+    acc = np.empty((n_own, dim))
+    drho = np.empty(n_own)
+    de = np.empty(n_own)
     compute_rates(
-        np.ascontiguousarray(x[order]), np.ascontiguousarray(v[order]), s["m"][val],
-        s["rho"][val], (s["p"] / s["rho"] ** 2)[val], s["c"][val], s["kind"][val],
-        order < n_own, start, grid.origin, grid.cell, grid.counts, grid.reach, *pars,
-        acc_s, drho_s, de_s,
+        x, v, s["m"], s["rho"], s["p"], s["c"], s["kind"], order, idx[order], n_own, start,
+        grid.origin, grid.cell, grid.counts, grid.reach, kid, h, support,
+        sigma(kid, dim) / h ** (dim + 1), 0.0015, 0.02, 0.1, gvec, RHO0, C0, acc, drho, de,
     )  # fmt: skip
-    acc = np.full((n_own, dim), np.nan)
-    drho = np.full(n_own, np.nan)
-    de = np.full(n_own, np.nan)
-    rates.compute_rates_indexed(
-        x, v, s["m"], s["rho"], s["p"], s["c"], s["kind"], order, val, n_own, start,
-        grid.origin, grid.cell, grid.counts, grid.reach, *pars, acc, drho, de,
-    )  # fmt: skip
-    own = order < n_own
-    assert np.all(np.isfinite(acc)) and np.all(np.isfinite(drho)) and np.all(np.isfinite(de))
-    np.testing.assert_array_equal(acc[order[own]], acc_s[own])
-    np.testing.assert_array_equal(drho[order[own]], drho_s[own])
-    np.testing.assert_array_equal(de[order[own]], de_s[own])
+    got = [np.full(r.shape, np.nan) for r in ref]
+    for g, a in zip(got, (acc, drho, de), strict=True):
+        g[:n_own] = a
+    check(got, ref, scales)
 
 
 def test_pack_buffers_reused_across_sizes_give_the_same_rates():
@@ -302,7 +295,7 @@ def test_pack_buffers_reused_across_sizes_give_the_same_rates():
             acc = np.empty((count, 3))
             drho = np.empty(count)
             de = np.empty(count)
-            rates.compute_rates_indexed(
+            compute_rates(
                 x, s["v"][:count], s["m"], s["rho"], s["p"], s["c"], s["kind"], order, order,
                 count, start, grid.origin, grid.cell, grid.counts, grid.reach, *pars, acc,
                 drho, de, buf,
