@@ -240,7 +240,10 @@ class DryRun:
             extra = (
                 " (the SPH fluid only: the solid and contact not included)" if self.solid else ""
             )
-            lines.append(f"[fsi] estimated wall time: {_hms(self.wall_s)}{extra}")
+            lines.append(
+                f"[fsi] estimated wall time: {_hms(self.wall_s)}{extra}; the time steps only: "
+                "snapshot PNGs (about 0.3 s each) and output frames come on top"
+            )
         return "\n".join(lines)
 
 
