@@ -33,6 +33,12 @@ SLSFAC SFS SFM)``. The ``dt_c`` of eq 33 is, by default, the first coupled step'
 paper's "initial solution time step"); it then stays fixed, and the contact limit keeps the
 later steps below ``beta * 2 dt_c / sqrt(0.5 SLSFAC SFS SFM)`` (8.9 dt_c with the defaults),
 so the penalty springs stay stable whatever the fluid does.
+
+Checkpoint and restart: everything the loop carries from one step to the next (the solid's
+lag, dt_c, the images' last surface position, the step count and running figures) lives in
+a :class:`LoopState` that the loop updates in place before the observer sees each step; a
+caller exports it at a step boundary and hands it back, with the solvers restored through
+their optional ``checkpoint_state`` / ``restore_state`` verbs, to resume bit for bit.
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ import dataclasses
 import math
 import time as _time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -50,7 +56,7 @@ from coupling.contact import ContactSettings, PenaltyContact, check_initial_over
 from coupling.protocols import Probe, SurfaceTopology
 from coupling.surface_ghosts import SurfaceGhosts
 
-__all__ = ["GHOST_VELOCITIES", "POLICIES", "CouplerSettings", "run_staggered"]
+__all__ = ["GHOST_VELOCITIES", "POLICIES", "CouplerSettings", "LoopState", "run_staggered"]
 
 #: time-step policies of :class:`CouplerSettings`
 POLICIES = ("global", "subcycle")
@@ -208,6 +214,99 @@ class CouplerSettings:
         )
 
 
+@dataclass
+class LoopState:
+    """Where :func:`run_staggered` stands between two steps: what its next step depends on
+    besides the fluid and the solid themselves.
+
+    :func:`run_staggered` updates the object it is given in place after every step, before
+    the observer sees the step, so an observer can export it (:meth:`to_dict`) at any step
+    boundary; handing an imported one back (:meth:`from_dict`) resumes the loop at that
+    boundary: no initial overlap check, no initial observer call, the contact's dt_c as it
+    was. Together with the solvers' ``restore_state`` the resumed loop repeats the
+    uninterrupted one bit for bit.
+
+    Attributes:
+        started: the initial observer call (step 0) is done; a loop given a started state
+            resumes.
+        step: coupled steps done.
+        lag: how far the solid's clock is behind the fluid's, s (policy "subcycle": half
+            the last fluid step; 0 with "global" and after the last step).
+        dt_c: the contact's dt_c of eq 33, s (NaN until the loop sets it).
+        dt_c_pending: dt_c is still to be set from the first step (``dt_c="first_step"``).
+        ghost_x: (n, dim) the solid's surface nodes at the last image update, m, or None
+            (the images' surface velocity is the displacement since then over the time,
+            ``ghost_velocity="solid"``). ghost_t: the solid's clock then, s.
+        info: the loop's running figures (steps, solid_steps, substeps_max, dt_first,
+            dt_min, dt_max, contacts_max, penetration_max, stiffness_max).
+        timings: wall time in fluid, contact, solid, observer, s.
+        limits: how often each candidate (fluid, solid, contact) set the step.
+    """
+
+    started: bool = False
+    step: int = 0
+    lag: float = 0.0
+    dt_c: float = math.nan
+    dt_c_pending: bool = True
+    ghost_x: np.ndarray | None = None
+    ghost_t: float = 0.0
+    info: dict = field(
+        default_factory=lambda: {
+            "steps": 0,
+            "solid_steps": 0,
+            "substeps_max": 0,
+            "dt_first": math.nan,
+            "dt_min": math.inf,
+            "dt_max": 0.0,
+            "contacts_max": 0,
+            "penetration_max": 0.0,
+            "stiffness_max": 0.0,
+        }
+    )
+    timings: dict = field(
+        default_factory=lambda: {"fluid": 0.0, "contact": 0.0, "solid": 0.0, "observer": 0.0}
+    )
+    limits: dict = field(default_factory=lambda: {"fluid": 0, "solid": 0, "contact": 0})
+
+    def to_dict(self) -> dict[str, np.ndarray | float | int]:
+        """Flat name -> number/array copy (``info.*``, ``timings.*``, ``limits.*``)."""
+        d: dict = {
+            "started": int(self.started),
+            "step": int(self.step),
+            "lag": float(self.lag),
+            "dt_c": float(self.dt_c),
+            "dt_c_pending": int(self.dt_c_pending),
+            "ghost_t": float(self.ghost_t),
+        }
+        if self.ghost_x is not None:
+            d["ghost_x"] = np.array(self.ghost_x, dtype=np.float64)
+        for group in ("info", "timings", "limits"):
+            for k, val in getattr(self, group).items():
+                d[f"{group}.{k}"] = val
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> LoopState:
+        """The state :meth:`to_dict` exported; ValueError naming a missing entry."""
+        loop = cls()
+        try:
+            loop.started = bool(d["started"])
+            loop.step = int(d["step"])
+            loop.lag = float(d["lag"])
+            loop.dt_c = float(d["dt_c"])
+            loop.dt_c_pending = bool(d["dt_c_pending"])
+            loop.ghost_t = float(d["ghost_t"])
+            for group in ("info", "timings", "limits"):
+                target = getattr(loop, group)
+                for k, val in target.items():
+                    target[k] = type(val)(d[f"{group}.{k}"])
+        except KeyError as exc:
+            raise ValueError(f"coupler loop state lacks {exc.args[0]!r}") from None
+        gx = d.get("ghost_x")
+        loop.ghost_x = None if gx is None else np.array(gx, dtype=np.float64)
+        return loop
+
+
 def _topology(solid) -> SurfaceTopology:
     """The solid's wetted surface as a SurfaceTopology (a look-alike is converted/validated)."""
     topo = solid.surface()
@@ -258,6 +357,7 @@ def run_staggered(
     t_end: float,
     dt_scale: float,
     observer: Callable[[Any], None] | None = None,
+    loop: LoopState | None = None,
 ) -> dict:
     """Advance a fluid and a solid together to ``t_end`` by the sequential staggered scheme.
 
@@ -288,7 +388,8 @@ def run_staggered(
        "subcycle" the solid's clock is then at ``t^{k+1} - dt_k / 2`` (equal at the end).
 
     Before the first step the observer sees the initial state (step 0, with the contact
-    force of the initial positions), and the initial overlap is checked.
+    force of the initial positions), and the initial overlap is checked; a resumed loop
+    (``loop.started``) does neither and goes on with step ``loop.step + 1``.
 
     Args:
         fluid: a :class:`fluid_sph.solver.FluidSolver` (or an object with its verbs).
@@ -297,6 +398,11 @@ def run_staggered(
         t_end: end time, s (> 0); the loop stops at the first step reaching it.
         dt_scale: beta of eq 35, in (0, 1].
         observer: called with a :class:`coupling.protocols.Probe` at the start and after every step.
+        loop: the loop's state, updated in place after every step (before the observer
+            sees it): pass a fresh :class:`LoopState` to export it at a step boundary (a
+            checkpoint), or one from :meth:`LoopState.from_dict` with ``started`` set to
+            resume there (the fluid and the solid restored to the same boundary); None: a
+            fresh one, not kept.
 
     Returns:
         Loop info: ``policy``, ``steps`` (coupled steps), ``solid_steps`` (solid advances),
@@ -314,15 +420,22 @@ def run_staggered(
         fluid_sph.solver.SimulationUnstable: from the fluid's guards.
     """
     t_end, beta, topo = _check_inputs(fluid, solid, settings, t_end, dt_scale)
+    loop = LoopState() if loop is None else loop
+    resume = loop.started
 
     cs = settings.contact
     if not isinstance(settings.dt_c, str):
         cs = dataclasses.replace(cs, dt_c=settings.dt_c)
     contact = PenaltyContact(topo, cs)
-    dt_c_pending = settings.dt_c == "first_step"
+    if resume:
+        if not loop.dt_c_pending:
+            contact.update_dt_c(loop.dt_c)
+    else:
+        loop.dt_c_pending = settings.dt_c == "first_step"
+        loop.dt_c = math.nan if loop.dt_c_pending else cs.dt_c
     state = fluid.state
     x_nodes, _ = solid.surface_state()
-    if settings.check_overlap:
+    if settings.check_overlap and not resume:
         fl = state.kind == FLUID_KIND
         tol = settings.overlap_tolerance
         check_initial_overlap(state.x, x_nodes, topo, cs.thickness, fluid=fl, tolerance=tol)
@@ -343,36 +456,22 @@ def run_staggered(
         gnf = ghosts.node_forces(fluid.ghost_forces)
         return dataclasses.replace(res, node_forces=res.node_forces + gnf)
 
-    # the images' surface velocity: the solid's mean velocity over its last span (its
-    # displacement over that span), see the module docstring
-    gv = {"x": None, "t": 0.0}
-
     zero_u = settings.ghost_velocity == "zero"
 
     def ghost_velocity(x_solid, v_nodes):
+        """The images' surface velocity: the solid's mean velocity over its last span (its
+        displacement over that span), see the module docstring."""
         if zero_u:
             return None
-        t_s = fluid.time - lag  # the solid's clock
+        t_s = fluid.time - loop.lag  # the solid's clock
         u = v_nodes
-        if gv["x"] is not None and t_s > gv["t"]:
-            u = (x_solid - gv["x"]) / (t_s - gv["t"])
-        gv["x"] = x_solid
-        gv["t"] = t_s
+        if loop.ghost_x is not None and t_s > loop.ghost_t:
+            u = (x_solid - loop.ghost_x) / (t_s - loop.ghost_t)
+        loop.ghost_x = x_solid
+        loop.ghost_t = t_s
         return u
 
-    timings = {"fluid": 0.0, "contact": 0.0, "solid": 0.0, "observer": 0.0}
-    limits = {"fluid": 0, "solid": 0, "contact": 0}
-    info = {
-        "steps": 0,
-        "solid_steps": 0,
-        "substeps_max": 0,
-        "dt_first": math.nan,
-        "dt_min": math.inf,
-        "dt_max": 0.0,
-        "contacts_max": 0,
-        "penetration_max": 0.0,
-        "stiffness_max": 0.0,
-    }
+    timings, limits, info = loop.timings, loop.limits, loop.info  # updated in place
 
     def notify(res, step):
         if observer is None:
@@ -389,21 +488,23 @@ def run_staggered(
         observer(probe)
         timings["observer"] += _time.perf_counter() - t0
 
-    if observer is not None:
-        if ghosts is not None:  # the images' load at the start needs the rates
-            ghosts.set_surface(x_nodes, None if zero_u else solid.surface_state()[1])
-            fluid.compute_rates()
-            state = fluid.state
-        res0 = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
-        if ghosts is not None:
-            res0 = with_ghosts(res0)
-        notify(res0, 0)
+    if not resume:
+        loop.started = True
+        if observer is not None:
+            if ghosts is not None:  # the images' load at the start needs the rates
+                ghosts.set_surface(x_nodes, None if zero_u else solid.surface_state()[1])
+                fluid.compute_rates()
+                state = fluid.state
+            res0 = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+            if ghosts is not None:
+                res0 = with_ghosts(res0)
+            notify(res0, 0)
 
     eps = 1e-12 * max(1.0, t_end)
     subcycle = settings.policy == "subcycle"
-    lag = 0.0  # how far the solid's clock is behind the fluid's, s (subcycle: dt / 2)
-    step = 0
     while fluid.time < t_end - eps:
+        step = loop.step
+        lag = loop.lag  # how far the solid's clock is behind the fluid's, s (subcycle: dt / 2)
         t0 = _time.perf_counter()
         if ghosts is not None:  # 2. first: the images need the surface at level k
             x_nodes, v_nodes = solid.surface_state()
@@ -422,10 +523,11 @@ def run_staggered(
         # 3. the step
         dt_f = float(fluid.stable_dt())
         dt_s = float(solid.stable_dt())
-        if dt_c_pending:
+        if loop.dt_c_pending:
             first = dt_f if subcycle else min(dt_f, dt_s)
-            contact.update_dt_c(beta * first)
-            dt_c_pending = False
+            loop.dt_c = beta * first
+            contact.update_dt_c(loop.dt_c)
+            loop.dt_c_pending = False
         dt_k = contact.stable_dt()
         cands = {"fluid": dt_f, "contact": dt_k}
         if not subcycle:
@@ -468,12 +570,13 @@ def run_staggered(
         h = span / n_sub
         for _ in range(n_sub):
             solid.advance(h)
-        lag = 0.5 * dt if subcycle and not last else 0.0
         t5 = _time.perf_counter()
+        # the loop's state at level k+1 (what a checkpoint taken by the observer holds)
+        loop.lag = 0.5 * dt if subcycle and not last else 0.0
+        loop.step = step = step + 1
         timings["fluid"] += (t1 - t0) + (t4 - t3)
         timings["contact"] += t2 - t1
         timings["solid"] += t5 - t4
-        step += 1
         info["steps"] = step
         info["solid_steps"] += n_sub
         info["substeps_max"] = max(info["substeps_max"], n_sub)

@@ -97,6 +97,40 @@ class SolidSolver(Protocol):
         ...
 
 
+#: the optional verbs of :class:`Checkpointable`, in the order a checkpoint uses them
+CHECKPOINT_VERBS = ("checkpoint_state", "restore_state")
+
+
+@runtime_checkable
+class Checkpointable(Protocol):
+    """Optional verbs of a solver (fluid or solid) whose run can be checkpointed and restarted.
+
+    Not part of :class:`SolidSolver`: a solid without them runs as before, but
+    ``fsi run --checkpoint-interval`` and ``--restart`` refuse it, naming the missing method
+    (:func:`missing_checkpoint_verbs`).
+
+    The state is taken between two steps (never inside one) and must hold everything the
+    next step depends on, so that ``restore_state(checkpoint_state())`` on a freshly built
+    solver of the same configuration continues bit for bit as the original would have.
+    Values are numpy arrays or Python/numpy scalars (float, int, bool); keys are plain names
+    (letters, digits, ``_ . -``), stored as datasets of an HDF5 group by ``fsi.checkpoint``.
+    Under MPI both verbs are collective and the dict is the same on every rank.
+    """
+
+    def checkpoint_state(self) -> dict[str, np.ndarray | float | int]:
+        """The solver's whole time-stepping state (copies), SI units."""
+        ...
+
+    def restore_state(self, state: dict[str, np.ndarray | float | int]) -> None:
+        """Take back a state from :meth:`checkpoint_state`; ValueError if it does not fit."""
+        ...
+
+
+def missing_checkpoint_verbs(obj: Any) -> list[str]:
+    """The :data:`CHECKPOINT_VERBS` that ``obj`` lacks (empty: it can be checkpointed)."""
+    return [name for name in CHECKPOINT_VERBS if not callable(getattr(obj, name, None))]
+
+
 @dataclass
 class Probe:
     """What an observer (a gauge) sees at a sample time; the coupler hands one per step.

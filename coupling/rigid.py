@@ -377,6 +377,48 @@ class RigidFixed:
         """inf: a rigid body never limits the step."""
         return math.inf
 
+    def checkpoint_state(self) -> dict[str, np.ndarray | float | int]:
+        """The body's state for a restart (:class:`coupling.protocols.Checkpointable`).
+
+        Keys: ``x`` (n, dim) node coordinates m, ``v`` (n, dim) m/s, ``forces`` (n, dim)
+        the held forces N, ``time`` s, ``steps``, ``impulse`` (dim,) N s, and the history
+        ``history_t`` (k,) s and ``history_force`` (k, dim) N.
+        """
+        t, f = self.history()
+        return {
+            "x": self.x.copy(),
+            "v": self.v.copy(),
+            "forces": self.forces.copy(),
+            "time": float(self._t),
+            "steps": int(self.steps),
+            "impulse": np.array(self.impulse, dtype=np.float64),
+            "history_t": t,
+            "history_force": f,
+        }
+
+    def restore_state(self, d: dict) -> None:
+        """Take back a :meth:`checkpoint_state`; ValueError if it lacks an entry or its
+        node arrays do not have this body's shape (n, dim)."""
+        missing = [k for k in ("x", "v", "forces", "time", "steps", "impulse") if k not in d]
+        if missing:
+            raise ValueError(f"the rigid body's checkpoint state lacks {', '.join(missing)}")
+        for k in ("x", "v", "forces"):
+            if np.shape(d[k]) != self.x.shape:
+                raise ValueError(
+                    f"the rigid body's checkpoint has {k} of shape {np.shape(d[k])}, this body "
+                    f"{self.x.shape} (another surface: the scene was built differently)"
+                )
+        self.x = np.array(d["x"], dtype=np.float64)
+        self.v = np.array(d["v"], dtype=np.float64)
+        self.forces = np.array(d["forces"], dtype=np.float64)
+        self._t = float(d["time"])
+        self.steps = int(d["steps"])
+        self.impulse = np.array(d["impulse"], dtype=np.float64).reshape(self.dim)
+        t = np.asarray(d.get("history_t", np.zeros(0)), dtype=np.float64)
+        f = np.asarray(d.get("history_force", np.zeros((0, self.dim))), dtype=np.float64)
+        self.history_t = [float(x) for x in t]
+        self.history_force = [row.copy() for row in f.reshape(-1, self.dim)]
+
 
 class RigidPrescribed(RigidFixed):
     """A rigid body translating with a prescribed velocity v(t) -> (dim,) m/s.

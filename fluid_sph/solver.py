@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numba
 import numpy as np
@@ -169,6 +169,8 @@ class FluidSolver:
         self._rates_ready = False
         self._ext_power = 0.0
         self._ghost_provider = None  # set_ghost_provider: extra halo particles per evaluation
+        self._halo_provider = None  # set_halo_provider: other ranks' particles (distributed)
+        self._suspects = 0  # particles the last leap-frog flagged for the guards
         self._ghost_power = 0.0
         #: (G, dim) force of the fluid on the provider's images of the last evaluation, N
         self.ghost_forces = np.zeros((0, config.dim))
@@ -277,6 +279,20 @@ class FluidSolver:
             xl, vl = s.x, self._v_pred
             m_t, rho_t, p_t, c_t, kind_t = s.m, s.rho, s.p, s.c, s.kind
         n_own = n + ng  # entries whose rates are written
+        halo = None
+        if self._halo_provider is not None:
+            # another rank's particles within one support of this rank's region: they enter
+            # the sums with their own kinds, their rates are not written (index >= n_own)
+            halo = self._halo_provider(xl[:n], vl[:n], rho_t[:n], p_t[:n], c_t[:n], m_t[:n],
+                                       kind_t[:n])  # fmt: skip
+            if halo is not None and halo.n > 0:
+                xl = np.concatenate([xl, halo.x])
+                vl = np.concatenate([vl, halo.v])
+                m_t = np.concatenate([m_t, halo.m])
+                rho_t = np.concatenate([rho_t, halo.rho])
+                p_t = np.concatenate([p_t, halo.p])
+                c_t = np.concatenate([c_t, halo.c])
+                kind_t = np.concatenate([kind_t, halo.kind])
         if cfg.symmetry:
             src, xg, vg = boundaries.mirror_ghosts(xl, vl, cfg.symmetry, cfg.support)
         else:
@@ -284,7 +300,7 @@ class FluidSolver:
         if src.size:
             x = np.concatenate([xl, xg])
             v = np.concatenate([vl, vg])
-            idx = np.concatenate([np.arange(n_own), src])
+            idx = np.concatenate([np.arange(xl.shape[0]), src])
         else:
             x, v, idx = xl, vl, None
         grid = neighbours.make_grid(x, cfg.support, cfg.reach)
@@ -340,6 +356,18 @@ class FluidSolver:
         self._ghost_provider = provider
         self.ghost_forces = np.zeros((0, self.cfg.dim))
 
+    def set_halo_provider(self, provider: Callable | None) -> None:
+        """Halo particles of other ranks for every rates evaluation (None: none).
+
+        ``provider(x, v, rho, p, c, m, kind)`` is called in :meth:`compute_rates` after the
+        EOS with the local particles' arrays (the rates' velocity) and returns None or an
+        object with ``n`` and ``x``, ``v`` (H, dim), ``rho``, ``p``, ``c``, ``m``, ``kind``
+        (H,): the other ranks' particles within one kernel support of this rank's
+        particles (:class:`fluid_sph.distributed.DistributedFluid` provides it). They enter
+        the sums with their kinds, get symmetry images, and their rates are not written.
+        """
+        self._halo_provider = provider
+
     def _ghosts(self, s):
         g = self._ghost_provider(s.x, self._v_pred, s.rho, s.p, s.c, s.m, s.kind == FLUID)
         return g if g is not None and g.n > 0 else None
@@ -373,8 +401,9 @@ class FluidSolver:
             dt = min(dt, 0.25 * math.sqrt(h / amax))
         return dt
 
-    def advance(self, dt: float) -> None:
-        """Leap-frog from level k to k+1 (eqs 16-20) with step dt (s), then the guards."""
+    def advance(self, dt: float, guard: bool = True) -> None:
+        """Leap-frog from level k to k+1 (eqs 16-20) with step dt (s), then the guards
+        (``guard=False``: none; a distributed fluid runs them across its ranks)."""
         if not self._rates_ready:
             raise RuntimeError("advance() called before compute_rates()")
         cfg = self.cfg
@@ -410,7 +439,9 @@ class FluidSolver:
         self.step_count += 1
         self._rates_ready = False
         self.timings["advance"] += _time.perf_counter() - t0
-        self._guard(dt, suspects)
+        self._suspects = int(suspects)
+        if guard:
+            self._guard(dt, suspects)
 
     def step(self) -> float:
         """One step of the fluid on its own; returns the dt taken (s)."""
@@ -419,12 +450,108 @@ class FluidSolver:
         self.advance(dt)
         return dt
 
+    # -- checkpoint ----------------------------------------------------------------------
+    #: the counters and sums of the time stepping that :meth:`checkpoint_state` keeps
+    _CHECKPOINT_SCALARS = (
+        ("time", float),
+        ("step_count", int),
+        ("_dt_prev", float),
+        ("_ext_power", float),
+        ("_ghost_power", float),
+        ("external_work", float),
+        ("energy_error_estimate", float),
+        ("rate_evaluations", int),
+        ("c_ref", float),
+    )
+
+    def checkpoint_state(self) -> dict[str, np.ndarray | float | int]:
+        """The whole time-stepping state between two steps (copies), for a restart.
+
+        Keys: ``state.<field>`` every :class:`~fluid_sph.state.ParticleState` array in the
+        particles' current (cell-sorted) order: x, v (N, dim) m, m/s (v at the half step
+        k-1/2), m (N,) kg, rho (N,) kg/m^3, e (N,) J/kg, p (N,) Pa, c (N,) m/s, kind (N,)
+        int8, pid (N,) int64, acc (N, dim) m/s^2, drho (N,) kg/m^3/s, de (N,) J/kg/s; the
+        rates' velocity ``v_pred`` (N, dim) m/s and the images' forces ``ghost_forces``
+        (G, dim) N; ``time`` s, ``step_count``, ``dt_prev`` (dt_{k-1/2}, s; 0 before the
+        first step), ``dt0`` (the first step, s; NaN before it), ``rate_evaluations`` (the
+        sort schedule counts them), ``ext_power``, ``ghost_power`` W, ``external_work``,
+        ``energy_error_estimate`` J, ``c_ref`` m/s, ``energy`` (3,) J (kinetic, potential,
+        internal), ``energy0`` (3,) J and ``energy_scale`` J (absent before the first step)
+        and ``timings.<part>`` s.
+        """
+        d: dict = {}
+        for f in fields(self.state):
+            d[f"state.{f.name}"] = np.array(getattr(self.state, f.name))
+        d["v_pred"] = np.array(self._v_pred)
+        d["ghost_forces"] = np.array(self.ghost_forces, dtype=np.float64)
+        for name, kind in self._CHECKPOINT_SCALARS:
+            d[name.lstrip("_")] = kind(getattr(self, name))
+        d["dt0"] = math.nan if self._dt0 is None else float(self._dt0)
+        d["energy"] = np.array(self.energy, dtype=np.float64)
+        if self.energy0 is not None:
+            d["energy0"] = np.array(self.energy0, dtype=np.float64)
+            d["energy_scale"] = float(self.energy_scale)
+        for k, val in self.timings.items():
+            d[f"timings.{k}"] = float(val)
+        return d
+
+    def restore_state(self, d: dict) -> None:
+        """Take back a :meth:`checkpoint_state` (of a fluid built from the same parameters).
+
+        Raises:
+            ValueError: an entry missing, or arrays whose shapes differ from this fluid's
+                (another particle count or dimension: the scene was built differently).
+        """
+        s = self.state
+        need = [f"state.{f.name}" for f in fields(s)] + ["v_pred", "energy"]
+        need += [name.lstrip("_") for name, _kind in self._CHECKPOINT_SCALARS]
+        missing = [k for k in need if k not in d]
+        if missing:
+            raise ValueError(f"the fluid's checkpoint state lacks {', '.join(missing)}")
+        arrays = {f.name: np.asarray(d[f"state.{f.name}"]) for f in fields(s)}
+        v_pred = np.asarray(d["v_pred"])
+        energy = np.asarray(d["energy"], dtype=np.float64)
+        for name, a in arrays.items():
+            want = getattr(s, name)
+            if a.shape != want.shape:
+                raise ValueError(
+                    f"the fluid's checkpoint has state.{name} of shape {a.shape}, this fluid "
+                    f"{want.shape} (another particle count or dimension: the scene was built "
+                    "with other parameters)"
+                )
+        for name, a in arrays.items():
+            setattr(s, name, np.ascontiguousarray(a, dtype=getattr(s, name).dtype).copy())
+        self._v_pred = np.ascontiguousarray(v_pred, dtype=np.float64).copy()
+        gf = np.asarray(d.get("ghost_forces", np.zeros((0, self.cfg.dim))), dtype=np.float64)
+        self.ghost_forces = gf.reshape(-1, self.cfg.dim).copy()
+        for name, kind in self._CHECKPOINT_SCALARS:
+            setattr(self, name, kind(d[name.lstrip("_")]))
+        dt0 = float(d.get("dt0", math.nan))
+        self._dt0 = None if math.isnan(dt0) else dt0
+        self.energy = tuple(float(x) for x in energy)
+        if "energy0" in d:
+            self.energy0 = tuple(float(x) for x in np.asarray(d["energy0"]))
+            self.energy_scale = float(d["energy_scale"])
+        else:
+            self.energy0 = None
+            self.energy_scale = None
+        for k in self.timings:
+            self.timings[k] = float(d.get(f"timings.{k}", 0.0))
+        self._rates_ready = False
+
     # -- guards --------------------------------------------------------------------------
     def total_energy(self) -> float:
         ke, pe, ue = self.energy
         return ke + pe + ue
 
     def _guard(self, dt: float, suspects: int = 1) -> None:
+        self._guard_particles(suspects)
+        self._guard_step(dt)
+        self._guard_energy(self.energy, self.energy0, self.external_work, self.energy_scale)
+
+    def _guard_particles(self, suspects: int = 1) -> None:
+        """Non-finite values, density out of range, a particle out of the domain: raises
+        :class:`SimulationUnstable` naming the particle."""
         s = self.state
         i, code = -1, 0
         if suspects:  # the leap-frog pass flagged a particle that may break a guard
@@ -457,6 +584,9 @@ class FluidSolver:
                 "check walls/symmetry planes for leaks (enough wall layers for the kernel "
                 "support?), or enlarge the domain",
             )  # fmt: skip
+
+    def _guard_step(self, dt: float) -> None:
+        """Time-step collapse against the first step."""
         if self._dt0 is not None and dt < self.cfg.dt_collapse * self._dt0:
             raise SimulationUnstable(
                 self.step_count, self.time, "time step", f"{dt:.3e} s (initial {self._dt0:.3e} s)",
@@ -464,12 +594,16 @@ class FluidSolver:
                 "a particle is being accelerated violently: look for particle clumping at "
                 "walls; raise alpha or reduce dt_scale",
             )  # fmt: skip
-        if self.energy is not None and self.energy0 is not None:
-            growth = self.total_energy() - sum(self.energy0) - self.external_work
-            if growth > self.cfg.energy_growth * self.energy_scale:
+
+    def _guard_energy(self, energy, energy0, external_work, energy_scale) -> None:
+        """Total energy growth beyond the external work (the sums given: this fluid's, or
+        all ranks' for a distributed fluid)."""
+        if energy is not None and energy0 is not None:
+            growth = sum(energy) - sum(energy0) - external_work
+            if growth > self.cfg.energy_growth * energy_scale:
                 raise SimulationUnstable(
                     self.step_count, self.time, "total energy growth (minus external work)",
-                    f"{growth:.4g} J (> {self.cfg.energy_growth} x {self.energy_scale:.4g} J)",
+                    f"{growth:.4g} J (> {self.cfg.energy_growth} x {energy_scale:.4g} J)",
                     None, None,
                     "the time integration is unstable: reduce dt_scale (beta) or raise alpha",
                 )  # fmt: skip

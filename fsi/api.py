@@ -3,16 +3,18 @@
 Example::
 
     import fsi
-    res = fsi.run("dam-break", out="results/db", dp=0.02, t_end=0.5)
+    res = fsi.run("dam-break", out="results/db", dp=0.02, t_end=0.5, checkpoint_interval=0.1)
     print(res.results["front_final_m"])
+    res = fsi.run(restart="results/db", t_end=1.0)  # go on from its last checkpoint
 """
 
 from __future__ import annotations
 
 import inspect
+import pathlib
 from typing import Any
 
-from . import runner, scenes
+from . import checkpoint, runner, scenes
 from .params import ParameterError, resolve
 from .scene import Scene
 
@@ -55,12 +57,98 @@ def _takes_solid(name: str) -> bool:
         return False
 
 
-def run(name: str, out=None, progress: bool | None = None, **overrides: Any) -> runner.RunResult:
+def restart_scene(run_dir, name: str | None = None, **overrides: Any):
+    """The scene of the checkpoint in ``run_dir``, built from its stored parameters.
+
+    Args:
+        run_dir: a run folder holding ``checkpoint.h5``.
+        name: the scene asked for (None: the checkpoint's); must be the checkpoint's.
+        overrides: only ``t_end`` (s, after the checkpoint's time), and ``solid=`` the same
+            user's solid object when the run coupled one.
+
+    Returns:
+        (Scene, fsi.checkpoint.Checkpoint).
+
+    Raises:
+        fsi.checkpoint.CheckpointError: no or a corrupt checkpoint, another scene, an
+            override other than t_end, t_end not after the checkpoint's time, a user's
+            solid missing (or given for a run that had none).
+    """
+    ck = checkpoint.load(run_dir)
+    solid = overrides.pop("solid", None)
+    mod = scenes.get(ck.scene)
+    t_end = None
+    if "t_end" in overrides:
+        (p_t,) = [p for p in mod.PARAMS if p.name == "t_end"]
+        t_end = p_t.validate(overrides["t_end"])
+    checkpoint.check_restart(ck, name, overrides, t_end)
+    known = {p.name for p in mod.PARAMS}
+    params = {k: val for k, val in ck.params.items() if k in known}
+    user = str(params.get("solid", "")).startswith("user:")
+    if user:
+        if solid is None or isinstance(solid, str):
+            raise checkpoint.CheckpointError(
+                f"the run in '{ck.path.parent}' coupled a user's solid ({params['solid']}): "
+                "pass the same solid object again, fsi.run(restart=..., solid=...)"
+            )
+        params.pop("solid")
+    elif solid is not None:
+        raise checkpoint.CheckpointError(
+            f"the run in '{ck.path.parent}' used the scene's own solid ({params.get('solid')}); "
+            "a restart takes no solid object"
+        )
+    if t_end is not None:
+        params["t_end"] = t_end
+    try:
+        scene = build_scene(ck.scene, **params, **({"solid": solid} if user else {}))
+    except ParameterError as exc:
+        raise checkpoint.CheckpointError(
+            f"the scene {ck.scene!r} cannot be built from the parameters of {ck.path}: {exc}"
+        ) from None
+    return scene, ck
+
+
+def run(
+    name: str | None = None,
+    out=None,
+    progress: bool | None = None,
+    *,
+    restart=None,
+    checkpoint_interval: float | None = None,
+    stop_at: float | None = None,
+    **overrides: Any,
+) -> runner.RunResult:
     """Build scene ``name`` with ``overrides`` and run it; outputs go to ``out`` if given.
+
+    Args:
+        name: scene name (with ``restart``: optional, must be the checkpoint's).
+        out: output folder (with ``restart``: the restart folder, or None).
+        progress: progress bar/lines (None: a bar on a terminal).
+        restart: a run folder with a ``checkpoint.h5``: rebuild its scene from the stored
+            parameters (``overrides`` may give only ``t_end``), continue it in that folder
+            to t_end (:func:`restart_scene`).
+        checkpoint_interval: simulated time between checkpoints, s (0 / None: only at a
+            clean stop; a restart keeps the checkpoint's interval unless given).
+        stop_at: stop with a checkpoint after the first step at or past this time, s.
 
     Example, a user's solid in a coupled scene::
 
         fsi.run("dam-break-column", solid=MySpringColumn(...), t_end=0.5)
     """
+    if restart is not None:
+        scene, ck = restart_scene(restart, name, **overrides)
+        run_dir = pathlib.Path(restart)
+        if out is not None and pathlib.Path(out).resolve() != run_dir.resolve():
+            raise checkpoint.CheckpointError(
+                f"a restart continues in its own folder '{run_dir}', not in '{out}'"
+            )
+        return runner.run(
+            scene, run_dir, progress=progress, checkpoint_interval=checkpoint_interval,
+            stop_at=stop_at, restart=ck,
+        )  # fmt: skip
+    if name is None:
+        raise ParameterError("fsi.run needs a scene name (or restart=DIR)")
     scene = build_scene(name, **overrides)
-    return runner.run(scene, out, progress=progress)
+    return runner.run(
+        scene, out, progress=progress, checkpoint_interval=checkpoint_interval, stop_at=stop_at
+    )

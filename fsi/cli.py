@@ -1,8 +1,9 @@
 """Command line: ``fsi run SCENE``, ``fsi show SCENE``, ``fsi list``, ``fsi sweep SCENE``,
 ``fsi advise DIR``.
 
-Exit codes: 0 done, 2 bad input (before any work, nothing written), 3 a guard stopped the run
-(``fsi run``), 130 a sweep interrupted (its finished runs kept).
+Exit codes: 0 done (or stopped at ``--stop-at``), 2 bad input (before any work, nothing
+written), 3 a guard stopped the run (``fsi run``), 130 a run or a sweep interrupted (what was
+computed kept; a run's checkpoint written).
 """
 
 from __future__ import annotations
@@ -47,12 +48,13 @@ def _overrides(args) -> dict[str, str]:
     return ov
 
 
-def _add_scene_flags(p):
+def _add_scene_flags(p, default: str | None = scenes.DEFAULT_SCENE):
     p.add_argument(
         "scene",
         nargs="?",
-        default=scenes.DEFAULT_SCENE,
-        help=f"scene name (default {scenes.DEFAULT_SCENE}); see `fsi list`",
+        default=default,
+        help=f"scene name (default {scenes.DEFAULT_SCENE}; with --restart the checkpoint's); "
+        "see `fsi list`",
     )
     p.add_argument("--dim", help="2 or 3")
     p.add_argument("--dp", help="initial particle spacing dp, m")
@@ -97,27 +99,62 @@ def _print_summary(summary: dict, out) -> None:
         print(f"[fsi] diagnosis: {summary['diagnosis']['message']}", file=out)
 
 
+def _seconds(text: str | None, flag: str, allow_zero: bool) -> float | None:
+    """A flag's value in seconds, or ParameterError naming the flag, value and range."""
+    if text is None:
+        return None
+    try:
+        v = float(text)
+        ok = v == v and v != float("inf") and (v >= 0.0 if allow_zero else v > 0.0)
+    except ValueError:
+        ok = False
+    if not ok:
+        rng = "[0, inf)" if allow_zero else "(0, inf)"
+        raise ParameterError(f"{flag} = {text!r} is outside the allowed range {rng} s")
+    return v
+
+
 def cmd_run(args) -> int:
-    """Validate, build and run a scene (``--dry-run``: build, print the estimate, stop)."""
+    """Validate, build and run a scene (``--dry-run``: build, print the estimate, stop;
+    ``--restart DIR``: continue the run in DIR from its checkpoint)."""
     from . import runner
 
-    mod = scenes.get(args.scene)
-    runner.mark("scene-imported")
-    values = resolve(mod.PARAMS, _overrides(args))
-    scene = mod.build(values)
-    if args.dry_run:
-        from . import dryrun
+    interval = _seconds(args.checkpoint_interval, "--checkpoint-interval", allow_zero=True)
+    stop_at = _seconds(args.stop_at, "--stop-at", allow_zero=False)
+    ck = None
+    if args.restart:
+        from . import api
 
-        print(dryrun.estimate(scene, log=sys.stderr).text())
-        return 0
-    out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / args.scene
+        if args.dry_run:
+            raise ParameterError("--dry-run and --restart do not go together")
+        scene, ck = api.restart_scene(args.restart, args.scene, **_overrides(args))
+        out = pathlib.Path(args.restart)
+        if args.out and pathlib.Path(args.out).resolve() != out.resolve():
+            raise ParameterError(
+                f"--restart continues in its own folder '{out}', not in --out '{args.out}'"
+            )
+    else:
+        name = args.scene or scenes.DEFAULT_SCENE
+        mod = scenes.get(name)
+        runner.mark("scene-imported")
+        values = resolve(mod.PARAMS, _overrides(args))
+        scene = mod.build(values)
+        if args.dry_run:
+            from . import dryrun
+
+            print(dryrun.estimate(scene, log=sys.stderr).text())
+            return 0
+        out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / name
     import signal
 
-    # SIGTERM (a cluster's time limit) and Ctrl-C stop the run after the current step and
-    # keep what was computed (fsi.runner.request_stop)
+    # SIGTERM (a cluster's time limit) and Ctrl-C stop the run after the current step,
+    # keep what was computed and write a checkpoint (fsi.runner.request_stop)
     old = {sig: signal.signal(sig, runner.request_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        res = runner.run(scene, out, progress=False if args.no_progress else None)
+        res = runner.run(
+            scene, out, progress=False if args.no_progress else None,
+            checkpoint_interval=interval, stop_at=stop_at, restart=ck,
+        )  # fmt: skip
     finally:
         for sig, handler in old.items():
             signal.signal(sig, handler)
@@ -126,7 +163,7 @@ def cmd_run(args) -> int:
         print(f"[fsi] outputs in {out}/ (summary.json, history.csv, history.png, particles.xdmf)")
     if res.summary.get("status") == "interrupted":
         return 130
-    return 0 if res.ok else 3
+    return 0 if res.ok or res.summary.get("status") == "stopped" else 3
 
 
 def cmd_reanalyse(args) -> int:
@@ -254,8 +291,23 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="fsi", description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("run", help="run a scene")
-    _add_scene_flags(p)
+    _add_scene_flags(p, default=None)
     p.add_argument("--out", help="output directory (default results/SCENE)")
+    p.add_argument(
+        "--checkpoint-interval", dest="checkpoint_interval", metavar="S",
+        help="write DIR/checkpoint.h5 every S s of simulated time (default 0: only when "
+        "Ctrl-C / SIGTERM stops the run; a restart keeps the checkpoint's interval)",
+    )  # fmt: skip
+    p.add_argument(
+        "--restart", metavar="DIR",
+        help="continue the run in DIR from its checkpoint.h5, with its parameters (only "
+        "--t-end / --set t_end= may be given), appending to its outputs",
+    )  # fmt: skip
+    p.add_argument(
+        "--stop-at", dest="stop_at", metavar="S",
+        help="stop after the first step at or past S s with a checkpoint (status stopped, "
+        "exit 0); continue with --restart",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar/lines")
     p.add_argument(
         "--dry-run",

@@ -48,6 +48,7 @@ __all__ = [
     "plot_history",
     "read_history",
     "to_jsonable",
+    "truncate_history",
     "write_summary",
 ]
 
@@ -119,10 +120,19 @@ class HistoryWriter:
         columns: column names (no commas, quotes or line breaks), e.g. ``["t", "step", ...]``.
             Units go in name suffixes (``_m``, ``_Pa``, ``_N``; see :func:`axis_label`).
         float_format: None for repr-exact floats, or a %-format such as ``"%.10g"``.
+        append: add rows to an existing file with this header (a restarted run, after
+            :func:`truncate_history`) instead of starting it afresh.
+
+    Raises:
+        ValueError: bad column names, or (append) a file whose header has other columns.
     """
 
     def __init__(
-        self, path: PathLike, columns: Sequence[str], float_format: str | None = None
+        self,
+        path: PathLike,
+        columns: Sequence[str],
+        float_format: str | None = None,
+        append: bool = False,
     ) -> None:
         columns = [str(c) for c in columns]
         if not columns:
@@ -137,7 +147,16 @@ class HistoryWriter:
         self.float_format = float_format
         self.rows_written = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file: IO[str] | None = open(self.path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115
+        if append and self.path.exists():
+            lines = self.path.read_text(encoding="utf-8").split("\n")
+            if lines[0].strip().split(",") != columns:
+                raise ValueError(
+                    f"{self.path} has the columns {lines[0].strip()!r}, not {','.join(columns)!r}"
+                )
+            self.rows_written = sum(1 for line in lines[1:] if line.strip())
+            self._file: IO[str] | None = open(self.path, "a", encoding="utf-8", newline="\n")  # noqa: SIM115
+            return
+        self._file = open(self.path, "w", encoding="utf-8", newline="\n")  # noqa: SIM115
         self._file.write(",".join(columns) + "\n")
         self._file.flush()
 
@@ -237,6 +256,58 @@ def read_history(path: PathLike) -> dict[str, np.ndarray]:
     return {c: _parse_column([r[j] for r in rows]) for j, c in enumerate(columns)}
 
 
+def truncate_history(
+    path: PathLike,
+    n_rows: int,
+    columns: Sequence[str],
+    expect_last: Sequence[float] | None = None,
+) -> list[list[float]]:
+    """Keep the header and the first ``n_rows`` rows of a ``history.csv`` (a restart).
+
+    The kept lines are copied byte for byte; the file is replaced atomically, after every
+    check has passed (nothing is written otherwise).
+
+    Args:
+        path: the CSV file, or a directory holding ``history.csv``.
+        n_rows: rows to keep (those written up to a checkpoint).
+        columns: the header the file must have.
+        expect_last: the first values of the last kept row (e.g. its t and step), which
+            must match exactly.
+
+    Returns:
+        The kept rows, each a list of floats (the step count too), in file order.
+
+    Raises:
+        ValueError: the file has another header, fewer than ``n_rows`` complete rows or
+            another last row than ``expect_last``.
+        FileNotFoundError: no such file.
+    """
+    p = _file_in(path, "history.csv")
+    lines = p.read_text(encoding="utf-8").split("\n")
+    columns = [str(c) for c in columns]
+    if not lines or lines[0].strip().split(",") != columns:
+        raise ValueError(
+            f"{p} has the columns {lines[0].strip()!r}, the scene {','.join(columns)!r}"
+        )
+    body = [line for line in lines[1:-1] if line.strip()]  # complete lines only
+    if len(body) < n_rows:
+        raise ValueError(f"{p} has {len(body)} complete rows, fewer than the {n_rows} expected")
+    kept = body[:n_rows]
+    rows = []
+    for line in kept:
+        cells = line.strip().split(",")
+        if len(cells) != len(columns):
+            raise ValueError(f"{p}: a damaged row among the first {n_rows}: {line!r}")
+        rows.append([float(c) for c in cells])
+    if expect_last is not None and n_rows > 0:
+        want = [float(v) for v in expect_last]
+        got = rows[-1][: len(want)]
+        if got != want:
+            raise ValueError(f"row {n_rows} starts with {got}, expected {want}")
+    _atomic_write_text(p, "\n".join([lines[0], *kept]) + "\n", fsync=True)
+    return rows
+
+
 # --------------------------------------------------------------------------------------------
 # particles.xdmf + particles.h5
 # --------------------------------------------------------------------------------------------
@@ -308,6 +379,12 @@ class ParticleWriter:
         name: base name of the files (``<name>.xdmf``, ``<name>.h5``).
         dim: spatial dimension, 2 or 3; None: taken from the first frame's positions.
         compression: h5py compression for the datasets (None, or e.g. ``"gzip"``).
+        keep_frames: None (default) starts the files afresh; a number k continues an
+            existing series (a restarted run): its first k frames are kept, later ones
+            dropped, and the next :meth:`write` adds frame k.
+
+    Raises:
+        ValueError: (keep_frames) the HDF5 file is missing or holds fewer than k frames.
     """
 
     def __init__(
@@ -316,6 +393,7 @@ class ParticleWriter:
         name: str = "particles",
         dim: int | None = None,
         compression: str | None = None,
+        keep_frames: int | None = None,
     ) -> None:
         _check_name(name, "file")
         if dim is not None and dim not in (2, 3):
@@ -334,11 +412,49 @@ class ParticleWriter:
         import h5py
 
         self._h5py = h5py
+        if keep_frames is not None:
+            self._resume(int(keep_frames))
+            return
         # Start a fresh HDF5 file (an older one from a previous run in the same folder goes).
         with h5py.File(self.h5_path, "w") as f:
             f.attrs["creator"] = "fsi.output.ParticleWriter"
         with contextlib.suppress(FileNotFoundError):
             self.xdmf_path.unlink()
+
+    def _resume(self, k: int) -> None:
+        """Keep frames 0..k-1 of the existing files, drop the later ones, rebuild the index."""
+        if not self.h5_path.exists():
+            if k == 0:
+                with self._h5py.File(self.h5_path, "w") as f:
+                    f.attrs["creator"] = "fsi.output.ParticleWriter"
+                return
+            raise ValueError(f"{self.h5_path} is missing: cannot continue its {k} frames")
+        with self._h5py.File(self.h5_path, "a") as f:
+            for j in range(k):
+                if f"Step{j}" not in f:
+                    raise ValueError(f"{self.h5_path} holds fewer than the {k} frames expected")
+            for key in [g for g in f if g.startswith("Step") and int(g[4:]) >= k]:
+                del f[key]
+            for j in range(k):
+                g = f[f"Step{j}"]
+                n = int(g["points"].shape[0])
+                meta = []
+                order = str(g.attrs.get("field_order", "")) or ",".join(g["fields"])
+                for fname in order.split(",") if order else []:
+                    ds = g["fields"][fname]
+                    kind = ds.attrs.get("kind")
+                    if kind is None:  # a file from before the kind was stored
+                        shp = ds.shape
+                        kind = "Scalar" if len(shp) == 1 else {3: "Vector", 9: "Tensor"}.get(
+                            shp[1], "Matrix"
+                        )
+                    dt, prec = _XDMF_TYPES[(ds.dtype.kind, ds.dtype.itemsize)]
+                    meta.append((fname, str(kind), ds.shape, dt, prec))
+                t = float(g.attrs["time"])
+                self._grids.append(self._grid_xml(j, t, n, meta))
+                self.times.append(t)
+        self.n_frames = k
+        self._write_xdmf()
 
     # -- writing ------------------------------------------------------------------------------
 
@@ -402,7 +518,6 @@ class ParticleWriter:
         k = self.n_frames
         step = f"Step{k}"
         pts = x if dim == 3 else _pad_columns(x, 3)
-        h5name = self.h5_path.name
         with self._h5py.File(self.h5_path, "a") as f:
             if step in f:  # left over from a frame that failed half-way
                 del f[step]
@@ -410,13 +525,26 @@ class ParticleWriter:
             g.attrs["time"] = float(t)
             g.create_dataset("points", data=pts, compression=self.compression)
             fg = g.create_group("fields")
-            for fname, _kind, a, _dt, _prec in prepared:
-                fg.create_dataset(fname, data=a, compression=self.compression)
+            g.attrs["field_order"] = ",".join(fname for fname, *_ in prepared)
+            for fname, kind, a, _dt, _prec in prepared:
+                ds = fg.create_dataset(fname, data=a, compression=self.compression)
+                ds.attrs["kind"] = kind  # the XDMF attribute type, for a restart's index
             cg = f.require_group("connectivity")
             if f"N{n}" not in cg:
                 cg.create_dataset(f"N{n}", data=np.arange(n, dtype=np.int32).reshape(-1, 1))
 
         tt = float(t)
+        meta = [(fname, kind, a.shape, dt, prec) for fname, kind, a, dt, prec in prepared]
+        self._grids.append(self._grid_xml(k, tt, n, meta))
+        self.times.append(tt)
+        self.n_frames += 1
+        self._write_xdmf()
+
+    def _grid_xml(self, k: int, tt: float, n: int, meta) -> str:
+        """The XDMF text of frame k at time tt with n points; meta: (name, kind, shape,
+        DataType, Precision) per field."""
+        step = f"Step{k}"
+        h5name = self.h5_path.name
         lines = [
             f'      <Grid Name="{self.name}_{k}" GridType="Uniform">',
             f'        <Time Value="{tt!r}"/>',
@@ -430,8 +558,8 @@ class ParticleWriter:
             f'Format="HDF">{h5name}:/{step}/points</DataItem>',
             "        </Geometry>",
         ]
-        for fname, kind, a, dt, prec in prepared:
-            dims = " ".join(str(d) for d in a.shape)
+        for fname, kind, shape, dt, prec in meta:
+            dims = " ".join(str(d) for d in shape)
             lines += [
                 f'        <Attribute Name={quoteattr(fname)} AttributeType="{kind}" Center="Node">',
                 f'          <DataItem Dimensions="{dims}" NumberType="{dt}" '
@@ -439,10 +567,7 @@ class ParticleWriter:
                 "        </Attribute>",
             ]
         lines.append("      </Grid>")
-        self._grids.append("\n".join(lines))
-        self.times.append(tt)
-        self.n_frames += 1
-        self._write_xdmf()
+        return "\n".join(lines)
 
     def _write_xdmf(self) -> None:
         head = (

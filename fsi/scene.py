@@ -22,10 +22,19 @@ __all__ = ["Gauge", "Probe", "Reference", "Scene"]
 
 @dataclass
 class Gauge:
-    """A group of history columns sampled together."""
+    """A group of history columns sampled together.
+
+    Attributes:
+        columns: the history columns. sample: probe -> one value per column.
+        state: the dict a gauge keeps its own state in between samples (a start value, the
+            time of its last sampling), name -> number or numpy array, or None (no state).
+            A checkpoint saves it and a restart refills the same dict in place, so that the
+            gauge's ``sample`` (which closes over it) goes on as if never stopped.
+    """
 
     columns: list[str]
     sample: Callable[[Probe], Sequence[float]]
+    state: dict | None = None
 
 
 @dataclass

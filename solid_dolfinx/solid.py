@@ -237,6 +237,7 @@ class ElasticSolid:
         self.notes: list[str] = []
         self._output = None
         self._xdmf = None
+        self._append = False  # the next opening of the XDMF file appends (set_output)
         if output is not None:
             self.set_output(output)
 
@@ -607,8 +608,87 @@ class ElasticSolid:
         self._v_own[self._fixed] = 0.0
         self.v.x.scatter_forward()
 
-    def set_output(self, path: str | Path) -> None:
-        """Set the XDMF file written by :meth:`write_fields` (rank 0's path; collective)."""
+    def checkpoint_state(self) -> dict[str, np.ndarray | float | int]:
+        """The central-difference state for a restart, the same on every rank (collective).
+
+        Node arrays are in the order of the nodes' input (mesh file / generator) indices,
+        so they do not depend on the partition or the number of ranks.
+
+        Returns:
+            ``node_key`` (n,) int64 the nodes' input indices, sorted; ``u`` (n, dim) the
+            displacement u^n, m; ``v`` (n, dim) the half-step velocity v^(n-1/2), m/s;
+            ``f_surf`` (n, dim) the held surface forces, N (N/m in 2D); ``time`` t^n, s;
+            ``dt_prev`` dt^(n-1/2), s (0 before the first step); ``steps``; ``work_ranks``
+            (ranks,) each rank's share of the external work, J.
+        """
+        dim = self.dim
+        own = self.node_key[: self.n_own]
+        local = np.hstack(
+            [a.reshape(-1, dim) for a in (self._u_own, self._v_own, self._f_surf)]
+        )
+        keys = np.concatenate(self.comm.allgather(own))
+        data = np.concatenate(self.comm.allgather(local), axis=0)
+        order = np.argsort(keys, kind="stable")
+        data = data[order]
+        return {
+            "node_key": keys[order].astype(np.int64),
+            "u": data[:, :dim].copy(),
+            "v": data[:, dim : 2 * dim].copy(),
+            "f_surf": data[:, 2 * dim :].copy(),
+            "time": float(self._t),
+            "dt_prev": float(self._dt_prev),
+            "steps": int(self.steps),
+            "work_ranks": np.array(self.comm.allgather(float(self._work_local))),
+        }
+
+    def restore_state(self, d: dict) -> None:
+        """Take back a :meth:`checkpoint_state`, on any number of ranks (collective).
+
+        The external work goes back rank by rank when the number of ranks is the same,
+        else all of it to rank 0 (its sum is what is reported).
+
+        Raises:
+            ValueError: an entry missing, or nodes that differ from this mesh's (another
+                mesh: the scene was built with other parameters).
+        """
+        need = ("node_key", "u", "v", "f_surf", "time", "dt_prev", "steps", "work_ranks")
+        missing = [k for k in need if k not in d]
+        if missing:
+            raise ValueError(f"the elastic solid's checkpoint state lacks {', '.join(missing)}")
+        dim = self.dim
+        keys = np.asarray(d["node_key"], dtype=np.int64)
+        n_global = int(self.V.dofmap.index_map.size_global)
+        arrays = {k: np.asarray(d[k], dtype=np.float64) for k in ("u", "v", "f_surf")}
+        if keys.shape != (n_global,) or any(a.shape != (n_global, dim) for a in arrays.values()):
+            raise ValueError(
+                f"the elastic solid's checkpoint holds {keys.size} nodes of dim "
+                f"{arrays['u'].shape[1:]}, this mesh {n_global} nodes of dim {dim} (another "
+                "mesh: the scene was built with other parameters)"
+            )
+        own = self.node_key[: self.n_own]
+        pos = np.minimum(np.searchsorted(keys, own), n_global - 1)
+        if not np.array_equal(keys[pos], own):
+            raise ValueError("the elastic solid's checkpoint nodes do not match this mesh's")
+        self._u_own[:] = arrays["u"][pos].ravel()
+        self._v_own[:] = arrays["v"][pos].ravel()
+        self._f_surf[:] = arrays["f_surf"][pos].ravel()
+        self.u.x.scatter_forward()
+        self.v.x.scatter_forward()
+        self._t = float(d["time"])
+        self._dt_prev = float(d["dt_prev"])
+        self.steps = int(d["steps"])
+        work = np.asarray(d["work_ranks"], dtype=np.float64).ravel()
+        if work.size == self.comm.size:
+            self._work_local = float(work[self.comm.rank])
+        else:
+            self._work_local = float(work.sum()) if self.comm.rank == 0 else 0.0
+
+    def set_output(self, path: str | Path, append: bool = False) -> None:
+        """Set the XDMF file written by :meth:`write_fields` (rank 0's path; collective).
+
+        ``append``: add the next frames to an existing file of this mesh (a restarted run)
+        instead of starting it afresh; a missing file is started afresh.
+        """
         p = Path(self.comm.bcast(str(path), root=0))
         if p.suffix.lower() != ".xdmf":
             p = p.with_suffix(".xdmf")
@@ -617,6 +697,8 @@ class ElasticSolid:
         self.comm.Barrier()
         self.close()
         self._output = p
+        found = p.exists() and p.with_suffix(".h5").exists()
+        self._append = bool(self.comm.bcast(bool(append) and found, root=0))
 
     @property
     def output(self) -> Path | None:
@@ -674,8 +756,12 @@ class ElasticSolid:
 
         t = self._t if t is None else float(t)
         if self._xdmf is None:
-            self._xdmf = XDMFFile(self.comm, str(self._output), "w")
-            self._xdmf.write_mesh(self.mesh)
+            if self._append:  # the file has the mesh and earlier frames
+                self._xdmf = XDMFFile(self.comm, str(self._output), "a")
+            else:
+                self._xdmf = XDMFFile(self.comm, str(self._output), "w")
+                self._xdmf.write_mesh(self.mesh)
+            self._append = True  # reopened after close(): keep what is there
         self.compute_von_mises()
         self._xdmf.write_function(self.u, t)
         self._xdmf.write_function(self.v, t)

@@ -181,6 +181,7 @@ def build(values: dict) -> Scene:
                     "pe_released_J",
                 ],
                 energy,
+                state=e_start,  # kept in a checkpoint
             ),  # fmt: skip
         ],
         results=results,

@@ -240,7 +240,7 @@ def build(values: dict, solid=None) -> Scene:
         Gauge(["u_probe_m_s"], velocity),
     ]
     if elastic:
-        gauges.append(Gauge(["vm_max_Pa"], stress))
+        gauges.append(Gauge(["vm_max_Pa"], stress, state=vm_state))  # kept in a checkpoint
 
     # ---------------------------------------------------------------- results
     t_exp, f_exp = load_reference(FORCE_CSV)
