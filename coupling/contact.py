@@ -240,6 +240,9 @@ class ContactResult:
         stiffness: (c,) penalty stiffness k, N/m (eq 33).
         kind: (c,) int8 ``contact_kernels.KIND_*`` of each contact.
         potential_energy: sum of k l^2 / 2 over the contacts, J.
+        contacts_all, max_penetration_all: with the fluid divided over MPI ranks, the
+            count and the deepest penetration over every rank (-1 / NaN: this result's own;
+            the coupler sets them, node_forces then holding every rank's share too).
     """
 
     n_particles: int
@@ -253,16 +256,22 @@ class ContactResult:
     stiffness: np.ndarray
     kind: np.ndarray
     potential_energy: float = 0.0
+    contacts_all: int = -1
+    max_penetration_all: float = math.nan
     _dense: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def n_contacts(self) -> int:
-        """Number of particles in contact."""
+        """Number of particles in contact (over every rank when ``contacts_all`` is set)."""
+        if self.contacts_all >= 0:
+            return self.contacts_all
         return int(self.particle_index.shape[0])
 
     @property
     def max_penetration(self) -> float:
         """Largest penetration depth -l over the contacts, m (0 without contact)."""
+        if not math.isnan(self.max_penetration_all):
+            return self.max_penetration_all
         return float(-self.penetration.min()) if self.penetration.size else 0.0
 
     @cached_property

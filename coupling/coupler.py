@@ -451,6 +451,26 @@ def run_staggered(
         ghosts = SurfaceGhosts(topo, fluid.cfg.support, np.asarray(fluid.cfg.gvec)[:dim], cs)
         fluid.set_ghost_provider(ghosts)
 
+    over_ranks = getattr(fluid, "allreduce_sum", None)  # a fluid divided over MPI ranks
+
+    def summed(res):
+        """res with every rank's share: each rank's contact holds its own particles, the
+        solid (on every rank) must feel them all (one allreduce of the node forces)."""
+        if over_ranks is None:
+            return res
+        n_nodes = res.node_forces.size
+        packed = np.concatenate(
+            [res.node_forces.ravel(), [res.n_contacts, res.potential_energy]]
+        )
+        tot = over_ranks(packed)
+        return dataclasses.replace(
+            res,
+            node_forces=tot[:n_nodes].reshape(res.node_forces.shape),
+            potential_energy=float(tot[n_nodes + 1]),
+            contacts_all=int(round(tot[n_nodes])),
+            max_penetration_all=fluid.allreduce_max(res.max_penetration),
+        )
+
     def with_ghosts(res):
         """res with the images' load added to its node forces."""
         gnf = ghosts.node_forces(fluid.ghost_forces)
@@ -495,7 +515,9 @@ def run_staggered(
                 ghosts.set_surface(x_nodes, None if zero_u else solid.surface_state()[1])
                 fluid.compute_rates()
                 state = fluid.state
-            res0 = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+            res0 = summed(
+                contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+            )
             if ghosts is not None:
                 res0 = with_ghosts(res0)
             notify(res0, 0)
@@ -555,7 +577,7 @@ def run_staggered(
                 )
         # 4. contact forces: particles x^k against the surface at level k
         state = fluid.state
-        res = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
+        res = summed(contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND))
         if ghosts is not None:
             res = with_ghosts(res)
         t2 = _time.perf_counter()
@@ -586,7 +608,7 @@ def run_staggered(
         info["dt_max"] = max(info["dt_max"], dt)
         info["contacts_max"] = max(info["contacts_max"], res.n_contacts)
         info["penetration_max"] = max(info["penetration_max"], res.max_penetration)
-        if res.n_contacts:
+        if res.stiffness.size:  # this rank's contacts
             info["stiffness_max"] = max(info["stiffness_max"], float(res.stiffness.max()))
         # 9. what happened
         notify(res, step)

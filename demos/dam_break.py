@@ -5,7 +5,7 @@ two particle spacings, prints the front error against the measured front and the
 so the accuracy/speed trade is on one screen.
 
 Run: ``python demos/dam_break.py`` or ``mpiexec -n 2 python demos/dam_break.py`` (the fluid is
-not decomposed yet: every rank computes the whole fluid, rank 0 writes).
+divided over the ranks, fluid_sph.distributed; rank 0 writes).
 ``FSI_DEMO_QUICK=1`` runs one coarse spacing for a short time.
 """
 

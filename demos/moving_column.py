@@ -7,7 +7,8 @@ the column and with eta = 0, and the wall time, so the model's accuracy and cost
 screen.
 
 Run: ``python demos/moving_column.py`` or ``mpiexec -n 2 python demos/moving_column.py``
-(the fluid is not decomposed yet: every rank computes the whole fluid, rank 0 writes).
+(the fluid is
+divided over the ranks, fluid_sph.distributed; rank 0 writes).
 ``FSI_DEMO_QUICK=1`` runs a coarse, short version (a faster ramp, 0.3 s).
 """
 

@@ -9,7 +9,8 @@ solid=...)`` couples it with the fluid through the same penalty contact as the b
 rigid and elastic columns; the scene's gauges use only that protocol.
 
 Run: ``python demos/spring_column.py`` or ``mpiexec -n 2 python demos/spring_column.py``
-(the fluid is not decomposed yet: every rank computes the whole fluid, rank 0 writes).
+(the fluid is
+divided over the ranks, fluid_sph.distributed; rank 0 writes).
 ``FSI_DEMO_QUICK=1`` runs a coarse, short wave (0.45 s: the first impact).
 """
 

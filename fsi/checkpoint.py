@@ -7,8 +7,11 @@ reaching each multiple of S), at a clean stop by Ctrl-C / SIGTERM (always) or at
 rebuilds the scene from the parameters stored here, restores every solver, the loop and the
 recorder, truncates ``DIR/history.csv`` to the rows written up to the checkpoint and goes on
 in DIR; the result is bit for bit the uninterrupted run's (same number of ranks and Numba
-threads). Under MPI every rank computes the whole state, rank 0 writes and every rank reads,
-so a restart on another number of ranks continues from the same state.
+threads). Under MPI rank 0 writes and every rank reads. A fluid divided over the ranks
+(:class:`fluid_sph.distributed.DistributedFluid`) stores every rank's particles in rank
+order with the rank counts and the cuts, so the same number of ranks resumes bit for bit
+and another number (or one process) splits them anew and continues from the same state
+(to round-off: the sums' order changes).
 
 Writing is atomic: the file is written as ``checkpoint.h5.tmp``, flushed to disk, then
 renamed over ``checkpoint.h5`` (``os.replace``), so a process that dies mid-write leaves the

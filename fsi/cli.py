@@ -308,6 +308,11 @@ def main(argv=None) -> int:
         help="stop after the first step at or past S s with a checkpoint (status stopped, "
         "exit 0); continue with --restart",
     )  # fmt: skip
+    p.add_argument(
+        "--ranks", type=int, metavar="N",
+        help="run on N MPI ranks (relaunches itself under the venv's mpiexec -n N; the "
+        "fluid is divided over them, see README 'Distributed runs')",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar/lines")
     p.add_argument(
         "--dry-run",
@@ -369,15 +374,95 @@ def main(argv=None) -> int:
     p.add_argument("dir", help="a run folder (summary.json + history.csv)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     p.set_defaults(func=cmd_reanalyse)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = ap.parse_args(argv)
     except SystemExit as exc:  # argparse: usage errors exit 2, --help exits 0
         return exc.code if isinstance(exc.code, int) else 2
+    if getattr(args, "ranks", None) is not None:
+        return _relaunch(args.ranks, argv)
     try:
-        return args.func(args)
+        code = args.func(args)
     except ParameterError as exc:
         print(f"fsi: error: {exc}", file=sys.stderr)
-        return 2
+        return _end_all_ranks(2)
     except ValueError as exc:
         print(f"fsi: error: {exc}", file=sys.stderr)
+        return _end_all_ranks(2)
+    except Exception:
+        import traceback
+
+        traceback.print_exc()
+        _end_all_ranks(1)
+        raise
+    return code
+
+
+def _mpiexec() -> str | None:
+    """The mpiexec beside this Python (the mpich of the DOLFINx wheel), else one on PATH."""
+    import shutil
+
+    beside = pathlib.Path(sys.executable).with_name("mpiexec")
+    if beside.exists():
+        return str(beside)
+    return shutil.which("mpiexec")
+
+
+def _relaunch(ranks: int, argv: list[str]) -> int:
+    """``fsi run ... --ranks N``: the same command under ``mpiexec -n N`` (N = 1: in this
+    process); a clear message when there is no mpiexec that starts."""
+    import subprocess
+
+    from . import runner
+
+    if ranks < 1:
+        print(f"fsi: error: parameter '--ranks' = {ranks} is outside the allowed range [1, inf)",
+              file=sys.stderr)  # fmt: skip
         return 2
+    rest = _without_ranks(argv)
+    if ranks == 1 or runner._size() > 1:
+        return main(rest)
+    exe = _mpiexec()
+    if exe is None:
+        print("fsi: error: --ranks needs mpiexec: none beside this Python "
+              f"({pathlib.Path(sys.executable).parent}) or on PATH; install the venv with "
+              "`bash scripts/setup.sh` (the dolfinx-solver-real wheel brings mpich's mpiexec) "
+              "or run without --ranks", file=sys.stderr)  # fmt: skip
+        return 2
+    cmd = [exe, "-n", str(ranks), sys.executable, "-m", "fsi", *rest]
+    try:
+        r = subprocess.run(cmd)
+    except OSError as exc:
+        print(f"fsi: error: mpiexec ({exe}) does not start: {exc}", file=sys.stderr)
+        return 2
+    return r.returncode
+
+
+def _without_ranks(argv: list[str]) -> list[str]:
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+            continue
+        if a == "--ranks":
+            skip = True
+            continue
+        if a.startswith("--ranks="):
+            continue
+        out.append(a)
+    return out
+
+
+def _end_all_ranks(code: int) -> int:
+    """Under ``mpiexec -n N`` (N > 1) an error on one rank must not leave the others waiting
+    in a collective: MPI_Abort ends every rank with ``code`` (mpiexec exits with it).
+    Otherwise return ``code``."""
+    from . import runner
+
+    if runner._size() > 1:
+        from mpi4py import MPI
+
+        sys.stderr.flush()
+        sys.stdout.flush()
+        MPI.COMM_WORLD.Abort(code)
+    return code

@@ -1,6 +1,11 @@
 """Run a scene: the time loop for its parts, observers that write the outputs.
 
-Outputs of a run in ``out_dir`` (rank 0 writes; every rank computes):
+Under ``mpiexec -n N`` the fluid is divided over the ranks (:func:`_distribute`,
+:mod:`fluid_sph.distributed`) unless the scene needs what is not divided yet (surface
+ghosts): then every rank computes the whole fluid. Gauges see every rank's particles
+(gathered field by field); rank 0 writes.
+
+Outputs of a run in ``out_dir`` (rank 0 writes):
 
 * ``summary.json``: scene, every parameter, particle counts, steps, wall time, particle
   updates per second, status (and the guard's diagnosis if one stopped the run), key results.
@@ -21,6 +26,7 @@ run``, the scene's module imported), ``run-start`` (the scene built, :func:`run`
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 import os
@@ -46,20 +52,61 @@ def mark(name: str) -> None:
         print(f"[fsi-mark] {name} {time.time():.6f}", file=sys.stderr, flush=True)
 
 
-def _rank() -> int:
-    if "mpi4py" in sys.modules:
+#: environment variables by which launchers (mpich's hydra, Open MPI, Slurm's PMI) give the
+#: number of processes: launched with more than one, the run imports mpi4py even when its
+#: scene needs no MPI otherwise (a fluid-only scene), so that the ranks divide the fluid and
+#: only rank 0 writes
+_LAUNCHER_SIZE = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS")
+
+
+def _launched_in_parallel() -> bool:
+    for name in _LAUNCHER_SIZE:
+        try:
+            if int(os.environ.get(name, "1")) > 1:
+                return True
+        except ValueError:
+            continue
+    return False
+
+
+def _world():
+    """mpi4py's COMM_WORLD when MPI is in use (imported, or launched by mpiexec), else None."""
+    if "mpi4py" in sys.modules or _launched_in_parallel():
         from mpi4py import MPI
 
-        return MPI.COMM_WORLD.rank
-    return 0
+        return MPI.COMM_WORLD
+    return None
+
+
+def _rank() -> int:
+    w = _world()
+    return 0 if w is None else w.rank
 
 
 def _size() -> int:
-    if "mpi4py" in sys.modules:
-        from mpi4py import MPI
+    w = _world()
+    return 1 if w is None else w.size
 
-        return MPI.COMM_WORLD.size
-    return 1
+
+def _distribute(scene: Scene) -> str:
+    """Divide the scene's fluid over the MPI ranks (more than one): scene.fluid becomes a
+    :class:`fluid_sph.distributed.DistributedFluid`. Returns what was done, for the summary:
+    'serial', 'distributed', or why the fluid stays whole on every rank (replicated)."""
+    from fluid_sph.solver import FluidSolver
+
+    if _size() < 2 or scene.fluid is None:
+        return "serial"
+    if not isinstance(scene.fluid, FluidSolver):
+        return "replicated: the fluid is not a fluid_sph FluidSolver"
+    if scene.coupling is not None and getattr(scene.coupling, "surface_ghosts", False):
+        return (
+            "replicated: every rank computes the whole fluid (the surface ghosts of "
+            "coupling.surface_ghosts are not divided over ranks yet)"
+        )
+    from fluid_sph.distributed import DistributedFluid
+
+    scene.fluid = DistributedFluid(scene.fluid, _world())
+    return "distributed"
 
 
 #: set by :func:`request_stop` (a signal handler); the recorder stops the run at the next step
@@ -215,9 +262,7 @@ class _Recorder:
         if resume is not None:
             t_ck = resume.time
             self.snap_times = [t for t in self.snap_times if t > t_ck + 1e-12]
-            self.snap_paths = [
-                str(out_dir / n) for n in resume.recorder_attrs.get("snapshots", [])
-            ]
+            self.snap_paths = [str(out_dir / n) for n in resume.recorder_attrs.get("snapshots", [])]
             for k in self.timings:
                 self.timings[k] = float(rec.get(f"timings.{k}", 0.0))
             self.next_checkpoint = self._next_multiple(t_ck)
@@ -237,7 +282,22 @@ class _Recorder:
             return math.inf
         return dt * (math.floor(t / dt + 1e-9) + 1)
 
+    @property
+    def fluid_view(self):
+        """The fluid as gauges and writers see it: a divided fluid's every rank's particles
+        (gathered field by field, collective) through :class:`fluid_sph.distributed.GlobalView`."""
+        fl = self.scene.fluid
+        if fl is None or not hasattr(fl, "gather_state"):
+            return fl
+        if getattr(self, "_view", None) is None or self._view._fluid is not fl:
+            from fluid_sph.distributed import GlobalView
+
+            self._view = GlobalView(fl)
+        return self._view
+
     def sample(self, probe: Probe, force: bool = False) -> None:
+        if probe.fluid is not None and probe.fluid is self.scene.fluid:
+            probe = dataclasses.replace(probe, fluid=self.fluid_view)
         if self.mark_first_step and probe.step > 0:
             self.mark_first_step = False
             mark("first-step")
@@ -362,12 +422,13 @@ class _Recorder:
 
     def snapshot(self, probe: Probe) -> None:
         """A PNG of the particles (speed) with the structure drawn in, at probe.t."""
-        fl = self.scene.fluid
+        fl = self.fluid_view
         if fl is None or self.out_dir is None:
             return
         from . import snapshots
 
         s = fl.state
+        sx, sv, skind = s.x, s.v, s.kind  # a divided fluid gathers these on every rank
         surface = None
         stress = None
         so = self.scene.solid
@@ -381,11 +442,11 @@ class _Recorder:
                 stress = np.asarray(so.surface_von_mises())  # collective
         if not self.root:
             return
-        speed = np.sqrt(np.einsum("ij,ij->i", s.v, s.v))
+        speed = np.sqrt(np.einsum("ij,ij->i", sv, sv))
         path = self.out_dir / f"snapshot_{probe.t:07.3f}s.png"
         try:
             snapshots.write_snapshot(
-                path, s.x, speed, dim=fl.cfg.dim, kind=s.kind, quantity="speed", unit="m/s",
+                path, sx, speed, dim=fl.cfg.dim, kind=skind, quantity="speed", unit="m/s",
                 t=probe.t, surface=surface, surface_values=stress, title=self.scene.name,
                 spacing=fl.cfg.dp,
                 **self.scene.snapshot_view,
@@ -397,19 +458,27 @@ class _Recorder:
 
     def write_fields(self, probe: Probe) -> None:
         fl = self.scene.fluid
-        if fl is not None and self.particles is not None:
-            s = fl.state
-            self.particles.write(
-                probe.t,
-                s.x,
-                {
-                    "velocity": s.v,
-                    "pressure": s.p,
-                    "density": s.rho,
-                    "kind": s.kind.astype(np.int32),
-                    "id": s.pid,
-                },
-            )
+        divided = fl is not None and hasattr(fl, "gather_to_root")
+        if fl is not None and (self.particles is not None or divided):
+            if divided:  # gathered to rank 0 (this h5py has no MPI-IO driver), collective
+                g = fl.gather_to_root(("x", "v", "p", "rho", "kind", "pid"))
+                x, v, p, rho, kind, pid = (None,) * 6 if g is None else (
+                    g["x"], g["v"], g["p"], g["rho"], g["kind"], g["pid"])  # fmt: skip
+            else:
+                s = fl.state
+                x, v, p, rho, kind, pid = s.x, s.v, s.p, s.rho, s.kind, s.pid
+            if self.particles is not None:
+                self.particles.write(
+                    probe.t,
+                    x,
+                    {
+                        "velocity": v,
+                        "pressure": p,
+                        "density": rho,
+                        "kind": kind.astype(np.int32),
+                        "id": pid,
+                    },
+                )
         so = self.scene.solid
         if so is not None and hasattr(so, "write_fields"):
             so.write_fields(probe.t)
@@ -621,6 +690,7 @@ def run(
     mark("run-start")
     out_dir = None if out_dir is None else pathlib.Path(out_dir)
     kind = _loop_kind(scene)
+    fluid_over_ranks = _distribute(scene)
     if checkpoint_interval is None:
         checkpoint_interval = restart.checkpoint_interval if restart is not None else 0.0
     interval = _check_checkpointing(scene, out_dir, checkpoint_interval, stop_at, restart)
@@ -694,6 +764,9 @@ def run(
     rec.close()
     summary = _summary(scene, history, wall, status, diagnosis, loop_info)
     summary["parameters"]["checkpoint_interval"] = interval
+    summary["fluid_over_ranks"] = fluid_over_ranks
+    if fluid_over_ranks == "distributed":
+        summary["distributed"] = scene.fluid.summary()  # collective
     if rec.checkpoint_info["written"] or interval > 0:
         summary["checkpoint"] = {"file": ckpt.FILENAME, "interval_s": interval,
                                  **rec.checkpoint_info}  # fmt: skip
@@ -787,7 +860,7 @@ def _summary(scene, history, wall, status, diagnosis, loop_info) -> dict:
     s.update({k: _plain(v) for k, v in loop_info.items()})
     fl = scene.fluid
     if fl is not None:
-        n = fl.state.n
+        n = sum(fl.particle_counts()) if hasattr(fl, "particle_counts") else fl.state.n
         s["particles"] = {"total": n, "fluid": fl.n_fluid, "boundary": n - fl.n_fluid}
         s["fluid_steps"] = fl.step_count
         s["t_reached_s"] = fl.time

@@ -1,0 +1,792 @@
+"""The fluid over MPI ranks: slabs along one axis balanced by particle count, halos, migration.
+
+Decomposition. The particles (fluid and boundary alike) are split into R slabs along one
+axis, the longest side of the particles' bounding box (for the dam break and the column
+scenes: x, the flow direction). Slabs, not a recursive bisection: each rank has at most
+two neighbours, the halo is two planes of one kernel support each, and the cuts follow
+the flow with one number per rank; the price is a halo that does not shrink with the
+slab's cross-section, so past about 8-16 ranks on a tank of these proportions
+(slab width near 2 supports) a bisection would exchange less (``benchmarks/bench_mpi.py``
+estimates it from the measured halo volume). The cuts are quantiles of a global histogram
+of the axis coordinate weighted by each particle's cost (``bins`` bins, one allreduce): a
+fluid particle 1, a boundary particle ``boundary_weight`` (wall-wall pairs are skipped, so
+a wall particle costs its fluid neighbours only), so each slab holds 1 / R of the work to
+within a bin; every ``rebalance_interval`` steps the imbalance max(w_r) / mean(w_r) - 1
+of the ranks' weights is measured (one allgather) and, above ``rebalance_threshold``, the
+cuts are recomputed and the particles migrate to their new owners.
+
+Per step:
+
+1. rates: inside :meth:`FluidSolver.compute_rates`, after the EOS, each rank sends to
+   every other rank its particles within one kernel support of that rank's slab
+   (positions, the rates' velocities, density, pressure, sound speed, mass, kind: one
+   alltoall), and takes the ones it receives as halo entries: they enter the sums (with
+   their symmetry-plane images), their rates are not written. Since every particle lies in
+   its owner's slab when the rates are taken, the halo holds every neighbour within the
+   support of every local particle: the local sums equal the serial ones but for the
+   order of the terms (round-off).
+2. dt: the minimum of the ranks' candidates (one allreduce).
+3. advance: the local leap-frog; then the guards on every rank, their verdict shared (one
+   allgather): a rank that finds a non-finite value, a density out of range or a
+   particle outside the domain makes every rank raise the same
+   :class:`~fluid_sph.solver.SimulationUnstable`, which names the rank; the energy guard
+   uses the global sums (one allreduce).
+4. migration: particles that left their slab go to the rank that owns their new position,
+   with their ids and all their state (one alltoall); none is lost or duplicated.
+
+Threads: each rank runs ``threads`` Numba threads; by default the cores this process may
+use divided by the ranks on its node (``default_threads``), so ranks x threads never
+exceeds the cores.
+
+Everything here takes and returns numpy arrays; the module depends on numpy, mpi4py and
+:mod:`fluid_sph` only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, fields
+
+import numba
+import numpy as np
+
+from .solver import FluidSolver, SimulationUnstable
+from .state import ParticleState
+
+#: a boundary particle's cost in the balance against a fluid particle's (measured with
+#: ``benchmarks/bench_mpi.py --boundary-weight``: see the README's distributed runs)
+BOUNDARY_WEIGHT = 0.45
+
+__all__ = [
+    "HaloBatch",
+    "SlabDecomposition",
+    "DistributedFluid",
+    "GlobalView",
+    "GatheredState",
+    "default_threads",
+    "balanced_cuts",
+]
+
+
+def default_threads(comm) -> int:
+    """Numba threads per rank: the cores this process may use over the ranks on its node.
+
+    Args:
+        comm: an mpi4py communicator.
+    """
+    from mpi4py import MPI
+
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    ranks_here = node.size
+    node.Free()
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(cores // max(ranks_here, 1), numba.config.NUMBA_NUM_THREADS))
+
+
+@dataclass
+class HaloBatch:
+    """Other ranks' particles for one rates evaluation (H rows).
+
+    Attributes:
+        x, v: (H, dim) positions (m) and the rates' velocities (m/s).
+        rho: (H,) kg/m^3. p: (H,) Pa. c: (H,) m/s. m: (H,) kg. kind: (H,) int8.
+    """
+
+    x: np.ndarray
+    v: np.ndarray
+    rho: np.ndarray
+    p: np.ndarray
+    c: np.ndarray
+    m: np.ndarray
+    kind: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.x.shape[0])
+
+
+def balanced_cuts(comm, coord: np.ndarray, bins: int = 8192, weight=None) -> np.ndarray:
+    """Interior cuts (R - 1,) along an axis that split the particles into R equal slabs.
+
+    Quantiles of a global histogram of ``coord`` over [global min, global max] (one
+    allreduce of ``bins`` sums and two of the bounds): slab r holds the particles with
+    cuts[r - 1] <= coord < cuts[r], 1 / R of the total weight to within one bin.
+
+    Args:
+        comm: mpi4py communicator (R ranks). coord: (n,) this rank's coordinates, m.
+        bins: histogram bins (> 0). weight: (n,) each particle's cost (None: 1 each).
+    """
+    from mpi4py import MPI
+
+    size = comm.size
+    lo = comm.allreduce(float(coord.min()) if coord.size else np.inf, op=MPI.MIN)
+    hi = comm.allreduce(float(coord.max()) if coord.size else -np.inf, op=MPI.MAX)
+    if size == 1 or not np.isfinite(lo):
+        return np.zeros(0)
+    hi = hi + 1e-9 * max(1.0, abs(hi))
+    counts = np.histogram(coord, bins=bins, range=(lo, hi), weights=weight)[0]
+    counts = np.ascontiguousarray(counts, dtype=np.float64)
+    total = np.empty_like(counts)
+    comm.Allreduce(counts, total, op=MPI.SUM)
+    cum = np.cumsum(total)
+    edges = np.linspace(lo, hi, bins + 1)
+    n = cum[-1]
+    targets = n * np.arange(1, size) / size
+    k = np.searchsorted(cum, targets, side="left")  # first bin whose cumulative count reaches it
+    return edges[np.minimum(k + 1, bins)]
+
+
+@dataclass
+class SlabDecomposition:
+    """R slabs along ``axis``: rank r owns lo_r <= x[axis] < hi_r.
+
+    Attributes:
+        axis: 0, 1 or 2. cuts: (R - 1,) interior cut positions, m, non-decreasing.
+    """
+
+    axis: int
+    cuts: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return int(self.cuts.shape[0]) + 1
+
+    def owner(self, x: np.ndarray) -> np.ndarray:
+        """(n,) owning rank of positions x (n, dim)."""
+        return np.searchsorted(self.cuts, x[:, self.axis], side="right").astype(np.int64)
+
+    def bounds(self, rank: int) -> tuple[float, float]:
+        """(lo, hi) of a rank's slab, m (-inf / inf at the ends)."""
+        lo = -np.inf if rank == 0 else float(self.cuts[rank - 1])
+        hi = np.inf if rank == self.size - 1 else float(self.cuts[rank])
+        return lo, hi
+
+
+def _diagnosis(exc: BaseException, rank: int) -> dict:
+    """A picklable record of a guard's (or any) failure on one rank."""
+    if isinstance(exc, SimulationUnstable):
+        keys = ("step", "time", "quantity", "value", "particle", "position", "suggestion")
+        d = {k: getattr(exc, k, None) for k in keys}
+        d["kind"] = "unstable"
+    else:
+        d = {"kind": "error", "message": f"{type(exc).__name__}: {exc}"}
+    d["rank"] = rank
+    return d
+
+
+class DistributedFluid:
+    """A :class:`FluidSolver` whose particles are divided over the ranks of ``comm``.
+
+    It offers the fluid verbs the coupler and the runner use (``compute_rates``,
+    ``stable_dt``, ``add_forces``, ``advance``, ``step``) with the same meaning; ``state``
+    is this rank's particles, :meth:`gather_state` every rank's (for gauges and output).
+    Energies (``energy``, ``energy0``, ``external_work``, ``energy_error_estimate``) are
+    global sums.
+
+    Args:
+        solver: a fresh FluidSolver (time 0) holding the whole particle set, as every rank
+            builds it today; this rank keeps its slab of it.
+        comm: mpi4py communicator.
+        axis: slab axis (None: the longest side of the particles' bounding box).
+        rebalance_threshold: recompute the cuts when max(n_r) / mean(n_r) - 1 exceeds it (> 0).
+        rebalance_interval: steps between imbalance checks (>= 1).
+        threads: Numba threads per rank (None: ``default_threads``).
+        cuts: (R - 1,) interior cut positions along the axis, m, increasing (None: balanced
+            by particle count); the first rebalance above the threshold replaces them.
+        boundary_weight: the cost of a boundary particle against a fluid particle's in the
+            balance, in [0, 1] (module constant ``BOUNDARY_WEIGHT``: wall-wall pairs are
+            skipped, so a wall particle costs its fluid neighbours only).
+
+    Raises:
+        ValueError: a solver with surface ghosts (not yet distributed), a bad threshold or
+            interval, or more ranks than the particles' extent allows (every slab must be
+            at least two kernel supports wide).
+    """
+
+    def __init__(
+        self,
+        solver: FluidSolver,
+        comm,
+        axis: int | None = None,
+        rebalance_threshold: float = 0.1,
+        rebalance_interval: int = 20,
+        threads: int | None = None,
+        cuts=None,
+        boundary_weight: float = BOUNDARY_WEIGHT,
+    ):
+        if not (np.isfinite(rebalance_threshold) and rebalance_threshold > 0):
+            raise ValueError(
+                f"DistributedFluid.rebalance_threshold = {rebalance_threshold!r} is outside (0, inf)"
+            )
+        if int(rebalance_interval) < 1:
+            raise ValueError(
+                f"DistributedFluid.rebalance_interval = {rebalance_interval!r} must be >= 1 step"
+            )
+        if not (np.isfinite(boundary_weight) and 0.0 <= boundary_weight <= 1.0):
+            raise ValueError(
+                f"DistributedFluid.boundary_weight = {boundary_weight!r} is outside [0, 1]"
+            )
+        self.boundary_weight = float(boundary_weight)
+        if solver._ghost_provider is not None:
+            raise ValueError(
+                "DistributedFluid: surface ghosts (coupling.surface_ghosts) are not distributed "
+                "yet; run this scene on one rank or with surface_ghosts=false"
+            )
+        if solver.step_count or solver.time:
+            raise ValueError("DistributedFluid needs a fresh solver (time 0, no step taken)")
+        self.comm = comm
+        self.rank = comm.rank
+        self.size = comm.size
+        self.cfg = solver.cfg
+        self.rebalance_threshold = float(rebalance_threshold)
+        self.rebalance_interval = int(rebalance_interval)
+        full = solver.state
+        span = full.x.max(axis=0) - full.x.min(axis=0)
+        self.axis = int(np.argmax(span)) if axis is None else int(axis)
+        if not 0 <= self.axis < full.dim:
+            raise ValueError(f"DistributedFluid.axis = {axis!r} is outside [0, {full.dim - 1}]")
+        support = self.cfg.support
+        most = max(1, int(span[self.axis] // (2.0 * support)))
+        if self.size > most:
+            raise ValueError(
+                f"{self.size} MPI ranks are more than this scene can split sensibly: slabs "
+                f"along axis {self.axis} of a {span[self.axis]:.4g} m extent must each be at "
+                f"least two kernel supports ({2 * support:.4g} m) wide, so at most {most} ranks"
+            )
+        # every rank holds the same full state: each contributes a disjoint share of it
+        if cuts is None:
+            share = slice(self.rank, None, self.size)
+            cuts = balanced_cuts(
+                comm, full.x[share, self.axis], weight=self._cost(full.kind[share])
+            )
+        else:
+            cuts = np.asarray(cuts, dtype=np.float64).ravel()
+            if cuts.shape != (self.size - 1,) or np.any(np.diff(cuts) <= 0):
+                raise ValueError(
+                    f"DistributedFluid.cuts = {cuts.tolist()} must be {self.size - 1} "
+                    "increasing positions, m"
+                )
+        self.decomp = SlabDecomposition(self.axis, cuts)
+        mine = self.decomp.owner(full.x) == self.rank
+        local_state = _subset(full, np.flatnonzero(mine))
+        self._threads = int(threads) if threads is not None else default_threads(comm)
+        cfg = dataclasses.replace(
+            solver.cfg,
+            domain_lo=tuple(solver.domain_lo),
+            domain_hi=tuple(solver.domain_hi),
+            threads=self._threads,
+        )
+        self.local = FluidSolver(cfg, local_state)
+        self.local.c_ref = solver.c_ref  # the same reference on every rank (from the whole set)
+        self.local.set_halo_provider(self._halo)
+        self.energy = solver.energy
+        self.energy0 = None
+        self.energy_scale = None
+        self.external_work = 0.0
+        self.energy_error_estimate = 0.0
+        self.rebalances = 0
+        self.halo_counts: list[int] = []  # halo particles received per rates evaluation
+        self.comm_time = 0.0  # s in halo exchange, migration and reductions
+        self._gathered = None
+        self._gathered_key = None
+        counts = self.particle_counts()
+        self.counts_max, self.counts_min = max(counts), min(counts)
+
+    def _cost(self, kind: np.ndarray) -> np.ndarray:
+        """(n,) balance weight of particles of these kinds: 1 fluid, boundary_weight others."""
+        return np.where(kind == 0, 1.0, self.boundary_weight)
+
+    def loads(self) -> np.ndarray:
+        """(R,) each rank's balance weight (collective)."""
+        return np.array(self.comm.allgather(float(self._cost(self.local.state.kind).sum())))
+
+    # -- the fluid's view --------------------------------------------------------------
+    @property
+    def state(self) -> ParticleState:
+        return self.local.state
+
+    @property
+    def time(self) -> float:
+        return self.local.time
+
+    @property
+    def step_count(self) -> int:
+        return self.local.step_count
+
+    @property
+    def timings(self) -> dict:
+        return self.local.timings
+
+    @property
+    def rate_evaluations(self) -> int:
+        return self.local.rate_evaluations
+
+    @property
+    def domain_lo(self):
+        return self.local.domain_lo
+
+    @property
+    def domain_hi(self):
+        return self.local.domain_hi
+
+    @property
+    def c_ref(self) -> float:
+        return self.local.c_ref
+
+    @property
+    def velocity_k(self) -> np.ndarray:
+        return self.local.velocity_k
+
+    @property
+    def ghost_forces(self) -> np.ndarray:
+        return self.local.ghost_forces
+
+    @property
+    def n_fluid(self) -> int:
+        return int(self.comm.allreduce(self.local.n_fluid))
+
+    @property
+    def n_local(self) -> int:
+        return self.local.state.n
+
+    def total_energy(self) -> float:
+        return sum(self.energy)
+
+    def set_ghost_provider(self, provider) -> None:
+        if provider is not None:
+            raise ValueError(
+                "DistributedFluid: surface ghosts (coupling.surface_ghosts) are not distributed "
+                "yet; run this scene on one rank or with surface_ghosts=false"
+            )
+
+    # -- verbs -------------------------------------------------------------------------
+    def compute_rates(self) -> None:
+        """Rates of this rank's particles at level k (the halo is exchanged inside)."""
+        self.local.compute_rates()
+
+    def stable_dt(self) -> float:
+        """The smallest of every rank's eq 35 candidates (no beta), s."""
+        from mpi4py import MPI
+
+        return float(self.comm.allreduce(self.local.stable_dt(), op=MPI.MIN))
+
+    def add_forces(self, forces: np.ndarray) -> None:
+        """Forces (n_local, dim) in N on this rank's particles."""
+        self.local.add_forces(forces)
+
+    def advance(self, dt: float) -> None:
+        """Leap-frog of every rank's particles to k+1, the guards across ranks, migration."""
+        local = self.local
+        failure = None
+        try:
+            local.advance(dt, guard=False)
+            local._guard_particles(local._suspects)
+        except Exception as exc:  # noqa: BLE001 - shared with every rank, then raised
+            failure = _diagnosis(exc, self.rank)
+        self._sum_energies()  # also when a guard tripped: the summary reports them
+        self._raise_if_any(failure)
+        self._migrate()
+        local._guard_step(dt)  # dt and dt0 are the same on every rank
+        local._guard_energy(self.energy, self.energy0, self.external_work, self.energy_scale)
+        if local.step_count % self.rebalance_interval == 0:
+            self.rebalance()
+
+    def step(self) -> float:
+        """One step of the fluid on its own; returns the dt taken (s)."""
+        self.compute_rates()
+        dt = self.cfg.dt_scale * self.stable_dt()
+        self.advance(dt)
+        return dt
+
+    def allreduce_sum(self, a: np.ndarray) -> np.ndarray:
+        """Element-wise sum of ``a`` over the ranks (collective; e.g. the contact's node
+        forces, each rank holding its own particles' share)."""
+        from mpi4py import MPI
+
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        out = np.empty_like(a)
+        self.comm.Allreduce(a, out, op=MPI.SUM)
+        return out
+
+    def allreduce_max(self, value: float) -> float:
+        """The largest of a number over the ranks (collective)."""
+        from mpi4py import MPI
+
+        return float(self.comm.allreduce(float(value), op=MPI.MAX))
+
+    # -- checkpoint --------------------------------------------------------------------
+    #: the local solver's running sums: each rank's share, kept per rank in a checkpoint
+    _LOCAL_SUMS = ("external_work", "energy_error_estimate", "ext_power", "ghost_power")
+
+    def checkpoint_state(self) -> dict:
+        """The whole state for a restart, as :meth:`FluidSolver.checkpoint_state` (collective).
+
+        The particle arrays are every rank's, concatenated in rank order (each rank's own
+        order), so that a serial fluid can take them back; the energies and running sums
+        at the top level are the global ones. ``dist.rank_counts`` (R,), ``dist.cuts``
+        (R - 1,) m, ``dist.axis`` and ``dist.local.<sum>`` (R,) or (R, 3) (each rank's share
+        of the running sums and energies) let the same number of ranks resume bit for bit.
+        """
+        mine = self.local.checkpoint_state()
+        parts = self.comm.allgather(mine)
+        d = dict(mine)
+        for k in mine:
+            if k.startswith("state.") or k == "v_pred":
+                d[k] = np.concatenate([q[k] for q in parts])
+        d["ghost_forces"] = np.zeros((0, self.cfg.dim))
+        for k in self._LOCAL_SUMS + ("energy_scale",):
+            if k in mine:
+                d[f"dist.local.{k}"] = np.array([float(q[k]) for q in parts])
+        for k in ("energy", "energy0"):
+            if k in mine:
+                d[f"dist.local.{k}"] = np.stack([np.asarray(q[k]) for q in parts])
+        d["dist.rank_counts"] = np.array([q["state.pid"].shape[0] for q in parts], dtype=np.int64)
+        d["dist.cuts"] = np.array(self.decomp.cuts, dtype=np.float64)
+        d["dist.axis"] = int(self.axis)
+        d["external_work"] = float(self.external_work)
+        d["energy_error_estimate"] = float(self.energy_error_estimate)
+        d["energy"] = np.array(self.energy, dtype=np.float64)
+        if self.energy0 is not None:
+            d["energy0"] = np.array(self.energy0, dtype=np.float64)
+            d["energy_scale"] = float(self.energy_scale)
+        return d
+
+    def restore_state(self, d: dict) -> None:
+        """Take back a checkpoint of this fluid (collective): from the same number of ranks
+        each rank takes its own rows and sums back (the run continues bit for bit); from a
+        serial run or another number of ranks the particles are split anew (balanced) and
+        rank 0 carries the running sums (the same totals; the sums' order differs)."""
+        counts = d.get("dist.rank_counts")
+        same = counts is not None and len(counts) == self.size
+        n_all = int(np.asarray(d["state.pid"]).shape[0])
+        if same:
+            off = int(np.sum(counts[: self.rank]))
+            idx = np.arange(off, off + int(counts[self.rank]))
+            cuts = np.asarray(d["dist.cuts"], dtype=np.float64)
+        else:
+            x = np.asarray(d["state.x"])
+            share = slice(self.rank, None, self.size)
+            kind = np.asarray(d["state.kind"])[share]
+            cuts = balanced_cuts(self.comm, x[share, self.axis], weight=self._cost(kind))
+            idx = np.flatnonzero(SlabDecomposition(self.axis, cuts).owner(x) == self.rank)
+        local = {}
+        for k, v in d.items():
+            if k.startswith("dist."):
+                continue
+            if (k.startswith("state.") or k == "v_pred") and np.asarray(v).shape[:1] == (n_all,):
+                local[k] = np.asarray(v)[idx]
+            else:
+                local[k] = v
+        for k in self._LOCAL_SUMS + ("energy_scale", "energy", "energy0"):
+            if k not in d:
+                continue
+            if same and f"dist.local.{k}" in d:
+                local[k] = np.asarray(d[f"dist.local.{k}"])[self.rank]
+            else:  # rank 0 carries the totals, the others nothing
+                tot = np.asarray(d[k], dtype=np.float64)
+                local[k] = tot if self.rank == 0 else np.zeros_like(tot)
+            if np.ndim(local[k]) == 0:
+                local[k] = float(local[k])
+        shaped = {f.name: np.array(local[f"state.{f.name}"]) for f in fields(ParticleState)}
+        self._set_local_state(ParticleState(**shaped))  # this rank's count, for the shape checks
+        self.local.restore_state(local)
+        self.decomp = SlabDecomposition(self.axis, cuts)
+        self.external_work = float(d["external_work"])
+        self.energy_error_estimate = float(d["energy_error_estimate"])
+        self.energy = tuple(float(e) for e in np.asarray(d["energy"]))
+        if "energy0" in d:
+            self.energy0 = tuple(float(e) for e in np.asarray(d["energy0"]))
+            self.energy_scale = float(d["energy_scale"])
+        else:
+            self.energy0 = self.energy_scale = None
+
+    # -- communication -----------------------------------------------------------------
+    def _raise_if_any(self, failure: dict | None) -> None:
+        import time as _time
+
+        t0 = _time.perf_counter()
+        verdicts = self.comm.allgather(failure)
+        self.comm_time += _time.perf_counter() - t0
+        first = next((d for d in verdicts if d is not None), None)
+        if first is None:
+            return
+        if first["kind"] == "unstable":
+            keys = ("step", "time", "quantity", "value", "particle", "position", "suggestion")
+            exc = SimulationUnstable(*(first[k] for k in keys))
+            exc.rank = first["rank"]
+            raise exc
+        raise RuntimeError(f"rank {first['rank']} failed: {first['message']}")
+
+    def _halo(self, x, v, rho, p, c, m, kind) -> HaloBatch | None:
+        """The halo provider: send my particles near the other slabs, take theirs."""
+        import time as _time
+
+        t0 = _time.perf_counter()
+        w = self.cfg.support
+        a = x[:, self.axis]
+        dim = x.shape[1]
+        send = []
+        for q in range(self.size):
+            if q == self.rank:
+                send.append(None)
+                continue
+            lo, hi = self.decomp.bounds(q)
+            sel = np.flatnonzero((a >= lo - w) & (a < hi + w))
+            rows = np.empty((sel.size, 2 * dim + 5))  # only the rows that go
+            rows[:, :dim] = x[sel]
+            rows[:, dim : 2 * dim] = v[sel]
+            rows[:, 2 * dim] = rho[sel]
+            rows[:, 2 * dim + 1] = p[sel]
+            rows[:, 2 * dim + 2] = c[sel]
+            rows[:, 2 * dim + 3] = m[sel]
+            rows[:, 2 * dim + 4] = kind[sel]
+            send.append(rows)
+        recv = self.comm.alltoall(send)
+        got = [r for r in recv if r is not None and r.shape[0]]
+        self.comm_time += _time.perf_counter() - t0
+        if not got:
+            self.halo_counts.append(0)
+            return None
+        h = np.concatenate(got)
+        self.halo_counts.append(h.shape[0])
+        return HaloBatch(
+            x=np.ascontiguousarray(h[:, :dim]),
+            v=np.ascontiguousarray(h[:, dim : 2 * dim]),
+            rho=np.ascontiguousarray(h[:, 2 * dim]),
+            p=np.ascontiguousarray(h[:, 2 * dim + 1]),
+            c=np.ascontiguousarray(h[:, 2 * dim + 2]),
+            m=np.ascontiguousarray(h[:, 2 * dim + 3]),
+            kind=h[:, 2 * dim + 4].astype(np.int8),
+        )
+
+    def _migrate(self) -> None:
+        """Send the particles that left this rank's slab to their new owners."""
+        import time as _time
+
+        t0 = _time.perf_counter()
+        s = self.local.state
+        owner = self.decomp.owner(s.x)
+        leaving = owner != self.rank
+        n_out = int(np.count_nonzero(leaving))
+        send = [None] * self.size
+        if n_out:
+            for q in np.unique(owner[leaving]):
+                send[int(q)] = _subset(s, np.flatnonzero(owner == q))
+        recv = self.comm.alltoall(send)
+        got = [r for r in recv if r is not None]
+        if n_out or got:
+            keep = _subset(s, np.flatnonzero(~leaving))
+            self._set_local_state(_concat([keep, *got]))
+        self.comm_time += _time.perf_counter() - t0
+
+    def _set_local_state(self, state: ParticleState) -> None:
+        self.local.state = state
+        self.local._v_pred = np.zeros_like(state.x)  # rewritten before every evaluation
+
+    def _sum_energies(self) -> None:
+        import time as _time
+
+        from mpi4py import MPI
+
+        t0 = _time.perf_counter()
+        local = self.local
+        first = self.energy0 is None and local.energy0 is not None
+        vals = np.array(
+            [*local.energy, local.external_work, local.energy_error_estimate]
+            + ([*local.energy0, local.energy_scale] if first else []),
+            dtype=np.float64,
+        )
+        tot = np.empty_like(vals)
+        self.comm.Allreduce(vals, tot, op=MPI.SUM)
+        self.energy = (float(tot[0]), float(tot[1]), float(tot[2]))
+        self.external_work = float(tot[3])
+        self.energy_error_estimate = float(tot[4])
+        if first:
+            self.energy0 = (float(tot[5]), float(tot[6]), float(tot[7]))
+            self.energy_scale = float(tot[8])
+        self.comm_time += _time.perf_counter() - t0
+
+    def particle_counts(self) -> list[int]:
+        """Particles on each rank, (R,) (collective)."""
+        return [int(n) for n in self.comm.allgather(self.local.state.n)]
+
+    def rebalance(self, force: bool = False) -> bool:
+        """Recompute the cuts when the imbalance exceeds the threshold (collective).
+
+        Returns:
+            True when the cuts were moved.
+        """
+        counts = np.array(self.particle_counts())
+        self.counts_max = max(self.counts_max, int(counts.max()))
+        self.counts_min = min(self.counts_min, int(counts.min()))
+        load = self.loads()
+        mean = load.mean()
+        if not force and (mean == 0 or load.max() / mean - 1.0 <= self.rebalance_threshold):
+            return False
+        st = self.local.state
+        cuts = balanced_cuts(self.comm, st.x[:, self.axis], weight=self._cost(st.kind))
+        self.decomp = SlabDecomposition(self.axis, cuts)
+        self._migrate()
+        self.rebalances += 1
+        return True
+
+    def gather_state(self) -> ParticleState:
+        """Every rank's particles, ordered by particle id, on every rank (collective).
+
+        Cached until the next step, so several gauges of one sample share one gather.
+        """
+        key = (self.local.step_count, self.local.rate_evaluations)
+        if self._gathered is not None and self._gathered_key == key:
+            return self._gathered
+        import time as _time
+
+        t0 = _time.perf_counter()
+        parts = self.comm.allgather(self.local.state)
+        g = _concat(parts)
+        order = np.argsort(g.pid, kind="stable")
+        g = _subset(g, order)
+        self._gathered, self._gathered_key = g, key
+        self.comm_time += _time.perf_counter() - t0
+        return g
+
+    def gather_to_root(self, names, root: int = 0) -> dict | None:
+        """The named :class:`ParticleState` fields of every rank, in particle-id order, on
+        ``root`` only (None on the others; collective): what a writer needs, without
+        sending every field to every rank. One gather per field."""
+        import time as _time
+
+        t0 = _time.perf_counter()
+        s = self.local.state
+        pid = self.comm.gather(s.pid, root=root)
+        out = None
+        if self.rank == root:
+            pid = np.concatenate(pid)
+            order = np.argsort(pid, kind="stable")
+            out = {"pid": pid[order]}
+        for name in names:
+            if name == "pid":
+                continue
+            parts = self.comm.gather(getattr(s, name), root=root)
+            if out is not None:
+                out[name] = np.ascontiguousarray(np.concatenate(parts)[order])
+        self.comm_time += _time.perf_counter() - t0
+        return out
+
+    def summary(self) -> dict:
+        """What the decomposition did (collective)."""
+        counts = self.particle_counts()
+        halo = np.array(self.halo_counts or [0])
+        halo_mean = self.comm.allreduce(float(halo.mean())) / self.size
+        comm_max = self.comm.allreduce(self.comm_time, op=_max_op())
+        return {
+            "ranks": self.size,
+            "threads_per_rank": self._threads,
+            "decomposition": f"slabs along axis {self.axis}, balanced by particle count",
+            "cuts_m": [float(c) for c in self.decomp.cuts],
+            "particles_per_rank": counts,
+            "particles_per_rank_min_max_over_run": [int(self.counts_min), int(self.counts_max)],
+            "rebalances": int(self.rebalances),
+            "rebalance_threshold": self.rebalance_threshold,
+            "halo_particles_mean_per_rank": halo_mean,
+            "communication_time_s_max_rank": comm_max,
+        }
+
+
+def _max_op():
+    from mpi4py import MPI
+
+    return MPI.MAX
+
+
+class GatheredState:
+    """Every rank's particles, ordered by particle id, field by field on demand.
+
+    Reading a field (``x``, ``v``, ``rho``, ... as :class:`ParticleState`) gathers it from
+    every rank (one allgather, collective: every rank must read the same fields in the
+    same order, as gauges that run on every rank do) and keeps it until the fluid takes its
+    next step, so a gauge that reads ``kind`` and ``x`` moves those two arrays only.
+    """
+
+    _FIELDS = frozenset(f.name for f in fields(ParticleState))
+
+    def __init__(self, fluid: DistributedFluid):
+        self._fluid = fluid
+        self._key = None
+        self._cache: dict = {}
+
+    def _fresh(self) -> dict:
+        f = self._fluid
+        key = (f.local.step_count, f.local.rate_evaluations, id(f.local.state))
+        if key != self._key:
+            self._key = key
+            self._cache = {}
+        return self._cache
+
+    def _gather(self, name: str) -> np.ndarray:
+        import time as _time
+
+        cache = self._fresh()
+        if name not in cache:
+            f = self._fluid
+            t0 = _time.perf_counter()
+            if "_order" not in cache:
+                pid = np.concatenate(f.comm.allgather(f.local.state.pid))
+                cache["_order"] = np.argsort(pid, kind="stable")
+                cache["pid"] = pid[cache["_order"]]
+            if name != "pid":
+                parts = f.comm.allgather(getattr(f.local.state, name))
+                cache[name] = np.ascontiguousarray(np.concatenate(parts)[cache["_order"]])
+            f.comm_time += _time.perf_counter() - t0
+        return cache[name]
+
+    def __getattr__(self, name):
+        if name in GatheredState._FIELDS:
+            return self._gather(name)
+        raise AttributeError(name)
+
+    @property
+    def n(self) -> int:
+        return int(self._gather("pid").shape[0])
+
+    @property
+    def dim(self) -> int:
+        return self._fluid.local.state.dim
+
+    @property
+    def fluid(self) -> np.ndarray:
+        return self._gather("kind") == 0
+
+
+class GlobalView:
+    """The fluid as gauges and writers see it under MPI: ``state`` is every rank's
+    particles (:class:`GatheredState`, gathered field by field), everything else is the
+    distributed fluid's (energies are global sums already)."""
+
+    def __init__(self, fluid: DistributedFluid):
+        self._fluid = fluid
+        self._state = GatheredState(fluid)
+
+    @property
+    def state(self) -> GatheredState:
+        return self._state
+
+    def __getattr__(self, name):
+        return getattr(self._fluid, name)
+
+
+def _subset(s: ParticleState, idx: np.ndarray) -> ParticleState:
+    return ParticleState(
+        **{f.name: np.ascontiguousarray(getattr(s, f.name)[idx]) for f in fields(s)}
+    )
+
+
+def _concat(parts: list[ParticleState]) -> ParticleState:
+    if len(parts) == 1:
+        return parts[0]
+    return ParticleState(
+        **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(parts[0])}
+    )

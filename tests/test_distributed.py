@@ -1,0 +1,350 @@
+"""The fluid divided over MPI ranks (fluid_sph.distributed): halos, migration, guards.
+
+The ``mpi``-marked tests run under ``mpiexec -n 2`` (launched by ``test_two_ranks``); each
+compares the two-rank fluid with the same fluid on one process (built on every rank from
+the same scene, stepped with COMM_SELF semantics: a plain FluidSolver).
+
+Tolerances: the two runs do the same arithmetic except for the order of the terms in each
+particle's sums (a rank adds its halo neighbours after its own; the serial solver adds
+them in cell order) and of the global energy sums. One evaluation differs by round-off,
+a few 1e-16 of the terms' magnitudes; 1e-12 of the largest rate leaves four orders of
+margin and fails for any missing neighbour (one neighbour is ~1e-2 of a sum). Over a few
+hundred steps of a dam break, round-off grows but stays far below 1e-9 of the state's
+magnitudes (measured: 0 to 6e-17 over 200 steps in 2D, 100 in 3D).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import fsi.api as api
+from fluid_sph.distributed import DistributedFluid, GlobalView, SlabDecomposition, balanced_cuts
+from fluid_sph.solver import SimulationUnstable
+
+
+def _world():
+    from mpi4py import MPI
+
+    w = MPI.COMM_WORLD
+    if w.size == 1:
+        pytest.skip("runs under mpiexec -n 2 (test_two_ranks)")
+    return w
+
+
+def _by_pid(pid, *arrays):
+    order = np.argsort(pid, kind="stable")
+    return [a[order] for a in arrays]
+
+
+def _jittered(dim, dp):
+    """A dam-break fluid with its water particles moved by up to 0.25 dp (the same on every
+    rank): off the lattice, pairs occur at every distance up to the support, so a halo that
+    misses any part of the band loses pairs."""
+    fluid = api.build_scene("dam-break", dim=dim, dp=dp, t_end=0.1).fluid
+    s = fluid.state
+    fl = s.kind == 0
+    rng = np.random.default_rng(7)
+    s.x[fl] += rng.uniform(-0.25 * dp, 0.25 * dp, size=s.x[fl].shape)
+    return fluid
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("dim,dp", [(2, 0.02), (3, 0.04)])
+def test_halo_sums_equal_serial_sums(dim, dp):
+    """One rates evaluation of a jittered dam break: every particle's acc, drho and de on two
+    ranks against the serial solver's on the whole set, the cut through the water
+    (tolerance: module docstring), and the halo's membership (a halo 5 % narrower than the
+    support fails there)."""
+    world = _world()
+    serial = _jittered(dim, dp)
+    s = serial.state
+    cut = float(np.median(s.x[s.kind == 0, 0]))  # through the water, not the bare floor
+    dist = DistributedFluid(_jittered(dim, dp), world, cuts=[cut], threads=1)
+    assert 0 < dist.n_local < serial.state.n
+    serial.compute_rates()
+    dist.compute_rates()
+    # the halo is every other rank's particle within one support of this rank's slab
+    lo, hi = dist.decomp.bounds(world.rank)
+    a, w = s.x[:, 0], serial.cfg.support
+    theirs = dist.decomp.owner(s.x) != world.rank
+    expected = int(np.count_nonzero(theirs & (a >= lo - w) & (a < hi + w)))
+    assert dist.halo_counts == [expected] and expected > 0
+    g = world.allgather(
+        (dist.state.pid, dist.state.acc.copy(), dist.state.drho.copy(), dist.state.de.copy())
+    )
+    pid = np.concatenate([p[0] for p in g])
+    acc, drho, de = (np.concatenate([p[k] for p in g]) for k in (1, 2, 3))
+    assert np.array_equal(np.sort(pid), np.arange(serial.state.n))
+    acc, drho, de = _by_pid(pid, acc, drho, de)
+    s = serial.state
+    ref_acc, ref_drho, ref_de = _by_pid(s.pid, s.acc, s.drho, s.de)
+    for got, ref in ((acc, ref_acc), (drho, ref_drho), (de, ref_de)):
+        scale = max(np.abs(ref).max(), 1e-30)
+        assert np.abs(got - ref).max() <= 1e-12 * scale
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("dim,dp,steps", [(2, 0.02, 200), (3, 0.04, 60)])
+def test_steps_match_serial(dim, dp, steps):
+    """A dam break stepped on two ranks ends where the serial one does (same dt every step,
+    state to 1e-9 of its magnitudes: module docstring)."""
+    world = _world()
+    serial = api.build_scene("dam-break", dim=dim, dp=dp, t_end=1.0).fluid
+    fluid = api.build_scene("dam-break", dim=dim, dp=dp, t_end=1.0).fluid
+    dist = DistributedFluid(fluid, world, threads=1)  # the serial solver runs 1 thread here
+    for _ in range(steps):
+        dt_s = serial.step()
+        dt_d = dist.step()
+        assert dt_d == pytest.approx(dt_s, rel=1e-12)
+    assert dist.time == pytest.approx(serial.time, rel=1e-12)
+    g = dist.gather_state()
+    s = serial.state
+    x, v, rho = _by_pid(s.pid, s.x, s.v, s.rho)
+    assert np.array_equal(g.pid, np.sort(s.pid))
+    for got, ref in ((g.x, x), (g.v, v), (g.rho, rho)):
+        assert np.abs(got - ref).max() <= 1e-9 * max(np.abs(ref).max(), 1e-30)
+    # gauges see every rank's particles through GlobalView, field by field, in id order
+    view = GlobalView(dist)
+    assert view.state.n == s.n and view.n_fluid == serial.n_fluid
+    assert np.array_equal(view.state.x, g.x) and np.array_equal(view.state.kind, g.kind)
+    assert view.time == dist.time
+    e_ser = sum(serial.energy)
+    assert sum(dist.energy) == pytest.approx(e_ser, rel=1e-12)
+
+
+@pytest.mark.mpi
+def test_migration_loses_and_duplicates_nothing():
+    """Over a 2D dam break whose front crosses the cut, with a low rebalance threshold (the
+    cuts move often): after every step the ranks together hold each particle id exactly
+    once, and particles did migrate and the cuts did move."""
+    world = _world()
+    fluid = api.build_scene("dam-break", dim=2, dp=0.03, t_end=1.0).fluid
+    n = fluid.state.n
+    dist = DistributedFluid(fluid, world, rebalance_threshold=0.01, rebalance_interval=5)
+    start = world.allgather(np.sort(dist.state.pid))
+    cuts0 = dist.decomp.cuts.copy()
+    while dist.time < 0.3:  # the front runs ~0.5 m past the first cut
+        dist.step()
+        ids = np.concatenate(world.allgather(dist.state.pid))
+        assert ids.size == n
+        assert np.array_equal(np.sort(ids), np.arange(n))
+        # every particle lies in its owner's slab after the migration
+        assert np.all(dist.decomp.owner(dist.state.x) == world.rank)
+    now = world.allgather(np.sort(dist.state.pid))
+    moved = sum(np.setdiff1d(a, b).size for a, b in zip(now, start, strict=True))
+    assert moved > 0
+    assert dist.rebalances > 0
+    assert not np.allclose(dist.decomp.cuts, cuts0)
+
+
+@pytest.mark.mpi
+def test_failure_on_one_rank_stops_both():
+    """A NaN on rank 1 only: both ranks raise the same diagnosis, naming rank 1 (a hang
+    would time the launcher out)."""
+    world = _world()
+    dist = DistributedFluid(api.build_scene("dam-break", dim=2, dp=0.02, t_end=1.0).fluid, world)
+    dist.step()
+    if world.rank == 1:
+        dist.state.v[0, 0] = np.nan
+    with pytest.raises(SimulationUnstable) as info:
+        for _ in range(3):
+            dist.step()
+    assert info.value.rank == 1
+    assert "non-finite" in info.value.quantity
+    verdicts = world.allgather((info.value.step, info.value.particle))
+    assert verdicts[0] == verdicts[1]
+
+
+@pytest.mark.mpi
+def test_threads_do_not_oversubscribe():
+    import os
+
+    world = _world()
+    dist = DistributedFluid(api.build_scene("dam-break", dim=2, dp=0.02, t_end=1.0).fluid, world)
+    cores = len(os.sched_getaffinity(0))
+    assert dist._threads >= 1
+    assert dist._threads * world.size <= max(cores, world.size)
+    assert dist.summary()["threads_per_rank"] == dist._threads
+
+
+def test_balanced_cuts_split_evenly():
+    """On one rank the cuts are empty; the slab owner follows the cuts (serial check of the
+    pieces the mpi tests rely on)."""
+    from mpi4py import MPI
+
+    assert balanced_cuts(MPI.COMM_SELF, np.linspace(0, 1, 100)).size == 0
+    d = SlabDecomposition(0, np.array([0.25, 0.5]))
+    x = np.array([[0.0, 0.0], [0.25, 0.0], [0.49, 0.0], [0.7, 0.0]])
+    assert d.owner(x).tolist() == [0, 1, 1, 2]
+    assert d.bounds(0) == (-np.inf, 0.25) and d.bounds(2) == (0.5, np.inf)
+
+
+class _FakeComm:
+    rank = 0
+    size = 1000
+
+
+def test_more_ranks_than_the_scene_can_split_is_refused():
+    fluid = api.build_scene("dam-break", dim=2, dp=0.02, t_end=1.0).fluid
+    with pytest.raises(ValueError, match=r"1000 MPI ranks are more than this scene can split"):
+        DistributedFluid(fluid, _FakeComm())
+
+
+def test_bad_rebalance_settings_are_refused():
+    fluid = api.build_scene("dam-break", dim=2, dp=0.02, t_end=1.0).fluid
+    with pytest.raises(ValueError, match="rebalance_threshold"):
+        DistributedFluid(fluid, _FakeComm(), rebalance_threshold=0.0)
+    with pytest.raises(ValueError, match="rebalance_interval"):
+        DistributedFluid(fluid, _FakeComm(), rebalance_interval=0)
+
+
+def test_two_ranks():
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("already running under MPI")
+    from _mpi import run_marked_mpi
+
+    r = run_marked_mpi(__file__, timeout=600)
+    assert "7 passed" in r.stdout
+
+
+# ----------------------------------------------------- fsi run under mpiexec -n 2 (the CLI)
+
+
+def _history(path):
+    return np.genfromtxt(path / "history.csv", delimiter=",", names=True)
+
+
+def _fsi(args, out, ranks):
+    import subprocess
+    import sys
+
+    from _mpi import ROOT, mpiexec
+
+    cmd = [sys.executable, "-m", "fsi", *args, "--no-progress", "--out", str(out)]
+    if ranks > 1:
+        cmd = [mpiexec(), "-n", str(ranks), *cmd]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    import json
+
+    return json.loads((out / "summary.json").read_text())
+
+
+SCENES = {
+    # name: (args, tolerance relative to each column's largest value)
+    "dam-break-2d": (["run", "dam-break", "--dp", "0.02", "--t-end", "0.2"], 1e-9),
+    "dam-break-3d": (["run", "dam-break", "--dim", "3", "--dp", "0.04", "--t-end", "0.08"], 1e-9),
+    "hydrostatic-tank": (["run", "hydrostatic-tank", "--dp", "0.04", "--t-end", "0.1"], 1e-9),
+    "dam-break-column": (["run", "dam-break-column", "--dp", "0.03", "--t-end", "0.12", "--set",
+                          "column_x=0.5"], 1e-7),
+    "hydrostatic-plate": (["run", "hydrostatic-plate", "--t-end", "0.02"], 1e-9),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_fsi_run_on_two_ranks_matches_one(tmp_path, name):
+    """`fsi run` under `mpiexec -n 2` against one process, every history column at every
+    sample. The fluid is divided (the plate's, with surface ghosts, stays whole on every
+    rank and says so). Tolerance: 1e-9 of each column's largest value for the fluid
+    figures (round-off of the sums' order, grown over a few hundred steps: measured up to
+    6e-12 on the 2D dam break); 1e-7 for the raw contact force of the column, whose
+    penalty springs turn the positions' round-off into force differences ~1e4 times
+    larger (measured 1.6e-11)."""
+    args, tol = SCENES[name]
+    args = [*args, "--set", "snapshot_times=none"]
+    one = _fsi(args, tmp_path / "one", 1)
+    two = _fsi(args, tmp_path / "two", 2)
+    assert two["mpi_ranks"] == 2
+    if name == "hydrostatic-plate":
+        assert two["fluid_over_ranks"].startswith("replicated")
+    else:
+        assert two["fluid_over_ranks"] == "distributed"
+        per_rank = two["distributed"]["particles_per_rank"]
+        assert len(per_rank) == 2 and sum(per_rank) == one["particles"]["total"]
+        assert min(per_rank) > 0.3 * one["particles"]["total"]
+    assert two["particles"] == one["particles"]
+    _assert_histories_agree(_history(tmp_path / "one"), _history(tmp_path / "two"), tol)
+    # one particle series, written once (gathered to rank 0), the same frames and particles
+    a, b = _frames(tmp_path / "one"), _frames(tmp_path / "two")
+    assert len(a) == len(b) > 1
+    (xa, ia), (xb, ib) = a[-1], b[-1]
+    assert np.array_equal(np.sort(ia), np.sort(ib))
+    xa, xb = xa[np.argsort(ia)], xb[np.argsort(ib)]
+    assert np.abs(xa - xb).max() <= 1e-9 * np.abs(xa).max()
+
+
+def _frames(run):
+    import h5py
+
+    with h5py.File(run / "particles.h5", "r") as f:
+        steps = sorted((k for k in f if k.startswith("Step")), key=lambda k: int(k[4:]))
+        return [(f[k]["points"][:], f[k]["fields"]["id"][:]) for k in steps]
+
+
+def _assert_histories_agree(a, b, tol):
+    """Every column within tol of its largest value; the energy drift (a difference of two
+    ~1e5 J totals) within tol of the total energy, the size of its round-off; each force
+    component within tol of the largest force (fz on the column is round-off only)."""
+    assert a.shape == b.shape
+    forces = [c for c in a.dtype.names if c.endswith("_N")]
+    for col in a.dtype.names:
+        ref = ["e_total_J"] if col == "energy_drift_J" else forces if col in forces else [col]
+        scale = max(max(np.nanmax(np.abs(a[r])) for r in ref), 1e-30)
+        assert np.allclose(a[col], b[col], rtol=0, atol=tol * scale, equal_nan=True), col
+
+
+def test_restart_on_two_ranks_is_bit_identical_and_on_one_agrees(tmp_path):
+    """A 2-rank run stopped at --stop-at and restarted on 2 ranks writes the same
+    history.csv, byte for byte, as the run done in one go; restarted on 1 rank it agrees to
+    round-off (the 2-rank checkpoint holds every rank's rows in rank order; the serial
+    fluid sums them in another order: 1e-9 of each column, measured 6e-12)."""
+    args = ["run", "dam-break", "--dp", "0.02", "--t-end", "0.2", "--set", "snapshot_times=none"]
+    _fsi(args, tmp_path / "straight", 2)
+    _fsi([*args, "--stop-at", "0.1"], tmp_path / "split", 2)
+    _fsi(["run", "--restart", str(tmp_path / "split")], tmp_path / "split", 2)
+    straight = (tmp_path / "straight" / "history.csv").read_bytes()
+    assert (tmp_path / "split" / "history.csv").read_bytes() == straight
+    _fsi([*args, "--stop-at", "0.1"], tmp_path / "to_one", 2)
+    _fsi(["run", "--restart", str(tmp_path / "to_one")], tmp_path / "to_one", 1)
+    _assert_histories_agree(_history(tmp_path / "straight"), _history(tmp_path / "to_one"), 1e-9)
+
+
+def test_an_error_on_one_rank_ends_both(tmp_path):
+    """A run whose guard trips on one rank only ends on both with the diagnosis (exit 3, a
+    hang would time out): a 2D dam break allowed only 0.1 % density change stops on the
+    rank that holds the first particle to pass it, and the other rank stops with it."""
+    import subprocess
+    import sys
+
+    from _mpi import ROOT, mpiexec
+
+    cmd = [mpiexec(), "-n", "2", sys.executable, "-m", "fsi", "run", "dam-break", "--dp",
+           "0.02", "--t-end", "0.5", "--set", "density_min=0.999", "--no-progress", "--set",
+           "snapshot_times=none", "--out", str(tmp_path / "bad")]  # fmt: skip
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 3, r.stdout[-2000:] + r.stderr[-2000:]
+    import json
+
+    s = json.loads((tmp_path / "bad" / "summary.json").read_text())
+    assert s["status"] == "unstable" and "rank" in s["diagnosis"]
+
+
+def test_ranks_flag_relaunches_under_mpiexec(tmp_path):
+    """`fsi run ... --ranks 2` runs the same command on 2 ranks with the fluid divided."""
+    s = _fsi(["run", "dam-break", "--dp", "0.02", "--t-end", "0.02", "--ranks", "2"],
+             tmp_path / "r", 1)  # fmt: skip
+    assert s["mpi_ranks"] == 2 and s["fluid_over_ranks"] == "distributed"
+    assert "--ranks" not in s["command"]
+
+
+def test_ranks_flag_without_mpiexec_or_with_zero_ranks_is_a_clear_error(monkeypatch, capsys):
+    from fsi import cli
+
+    monkeypatch.setattr(cli, "_mpiexec", lambda: None)
+    assert cli.main(["run", "dam-break", "--ranks", "2", "--no-progress"]) == 2
+    assert "--ranks needs mpiexec" in capsys.readouterr().err
+    assert cli.main(["run", "dam-break", "--ranks", "0"]) == 2
+    assert "parameter '--ranks' = 0 is outside the allowed range" in capsys.readouterr().err
