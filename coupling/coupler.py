@@ -515,11 +515,10 @@ def run_staggered(
                 ghosts.set_surface(x_nodes, None if zero_u else solid.surface_state()[1])
                 fluid.compute_rates()
                 state = fluid.state
-            res0 = summed(
-                contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
-            )
+            res0 = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
             if ghosts is not None:
                 res0 = with_ghosts(res0)
+            res0 = summed(res0)
             notify(res0, 0)
 
     eps = 1e-12 * max(1.0, t_end)
@@ -577,9 +576,10 @@ def run_staggered(
                 )
         # 4. contact forces: particles x^k against the surface at level k
         state = fluid.state
-        res = summed(contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND))
+        res = contact.compute(state.x, state.m, x_nodes, fluid=state.kind == FLUID_KIND)
         if ghosts is not None:
             res = with_ghosts(res)
+        res = summed(res)  # every rank's share (a fluid divided over MPI ranks)
         t2 = _time.perf_counter()
         # 5.-6. the forces both ways
         fluid.add_forces(res.particle_forces)

@@ -202,9 +202,8 @@ class DistributedFluid:
             skipped, so a wall particle costs its fluid neighbours only).
 
     Raises:
-        ValueError: a solver with surface ghosts (not yet distributed), a bad threshold or
-            interval, or more ranks than the particles' extent allows (every slab must be
-            at least two kernel supports wide).
+        ValueError: a bad threshold, interval or weight, or more ranks than the particles'
+            extent allows (every slab must be at least one kernel support wide).
     """
 
     def __init__(
@@ -231,11 +230,6 @@ class DistributedFluid:
                 f"DistributedFluid.boundary_weight = {boundary_weight!r} is outside [0, 1]"
             )
         self.boundary_weight = float(boundary_weight)
-        if solver._ghost_provider is not None:
-            raise ValueError(
-                "DistributedFluid: surface ghosts (coupling.surface_ghosts) are not distributed "
-                "yet; run this scene on one rank or with surface_ghosts=false"
-            )
         if solver.step_count or solver.time:
             raise ValueError("DistributedFluid needs a fresh solver (time 0, no step taken)")
         self.comm = comm
@@ -250,12 +244,14 @@ class DistributedFluid:
         if not 0 <= self.axis < full.dim:
             raise ValueError(f"DistributedFluid.axis = {axis!r} is outside [0, {full.dim - 1}]")
         support = self.cfg.support
-        most = max(1, int(span[self.axis] // (2.0 * support)))
+        # the halo is right for any width (every rank checks every other's band), but a
+        # slab narrower than one support is all halo: more work than it saves
+        most = max(1, int(span[self.axis] // support))
         if self.size > most:
             raise ValueError(
                 f"{self.size} MPI ranks are more than this scene can split sensibly: slabs "
                 f"along axis {self.axis} of a {span[self.axis]:.4g} m extent must each be at "
-                f"least two kernel supports ({2 * support:.4g} m) wide, so at most {most} ranks"
+                f"least one kernel support ({support:.4g} m) wide, so at most {most} ranks"
             )
         # every rank holds the same full state: each contributes a disjoint share of it
         if cuts is None:
@@ -357,11 +353,14 @@ class DistributedFluid:
         return sum(self.energy)
 
     def set_ghost_provider(self, provider) -> None:
-        if provider is not None:
-            raise ValueError(
-                "DistributedFluid: surface ghosts (coupling.surface_ghosts) are not distributed "
-                "yet; run this scene on one rank or with surface_ghosts=false"
-            )
+        """Surface images for this rank's particles (see :meth:`FluidSolver.set_ghost_provider`).
+
+        Each rank mirrors its own particles; the images travel in the halo like particles.
+        An image lies up to two supports from its particle (across the surface), so with a
+        provider the halo is three supports wide: every fluid neighbour of this rank's
+        images is then present, and the force on them (``ghost_forces``) is complete.
+        """
+        self.local.set_ghost_provider(provider)
 
     # -- verbs -------------------------------------------------------------------------
     def compute_rates(self) -> None:
@@ -526,7 +525,9 @@ class DistributedFluid:
         import time as _time
 
         t0 = _time.perf_counter()
-        w = self.cfg.support
+        # one support; three with surface images (an image lies up to two supports from its
+        # particle, and the fluid within one support of it must be here)
+        w = self.cfg.support * (3.0 if self.local._ghost_provider is not None else 1.0)
         a = x[:, self.axis]
         dim = x.shape[1]
         send = []

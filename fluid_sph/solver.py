@@ -283,8 +283,9 @@ class FluidSolver:
         if self._halo_provider is not None:
             # another rank's particles within one support of this rank's region: they enter
             # the sums with their own kinds, their rates are not written (index >= n_own)
-            halo = self._halo_provider(xl[:n], vl[:n], rho_t[:n], p_t[:n], c_t[:n], m_t[:n],
-                                       kind_t[:n])  # fmt: skip
+            # (the local particles and their surface images: another rank's particles near
+            # the surface need them too)
+            halo = self._halo_provider(xl, vl, rho_t, p_t, c_t, m_t, kind_t)
             if halo is not None and halo.n > 0:
                 xl = np.concatenate([xl, halo.x])
                 vl = np.concatenate([vl, halo.v])
@@ -360,11 +361,13 @@ class FluidSolver:
         """Halo particles of other ranks for every rates evaluation (None: none).
 
         ``provider(x, v, rho, p, c, m, kind)`` is called in :meth:`compute_rates` after the
-        EOS with the local particles' arrays (the rates' velocity) and returns None or an
-        object with ``n`` and ``x``, ``v`` (H, dim), ``rho``, ``p``, ``c``, ``m``, ``kind``
-        (H,): the other ranks' particles within one kernel support of this rank's
-        particles (:class:`fluid_sph.distributed.DistributedFluid` provides it). They enter
-        the sums with their kinds, get symmetry images, and their rates are not written.
+        EOS with the local particles' arrays (the rates' velocity), followed by the ghost
+        provider's images of them (kind ``boundaries.GHOST_KIND``) if there is one, and
+        returns None or an object with ``n`` and ``x``, ``v`` (H, dim), ``rho``, ``p``,
+        ``c``, ``m``, ``kind`` (H,): the other ranks' particles (and images) near this
+        rank's particles (:class:`fluid_sph.distributed.DistributedFluid` provides it).
+        They enter the sums with their kinds, get symmetry images, and their rates are not
+        written.
         """
         self._halo_provider = provider
 

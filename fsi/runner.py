@@ -1,9 +1,8 @@
 """Run a scene: the time loop for its parts, observers that write the outputs.
 
 Under ``mpiexec -n N`` the fluid is divided over the ranks (:func:`_distribute`,
-:mod:`fluid_sph.distributed`) unless the scene needs what is not divided yet (surface
-ghosts): then every rank computes the whole fluid. Gauges see every rank's particles
-(gathered field by field); rank 0 writes.
+:mod:`fluid_sph.distributed`; a fluid that is not a FluidSolver stays whole on every rank).
+Gauges see every rank's particles (gathered field by field); rank 0 writes.
 
 Outputs of a run in ``out_dir`` (rank 0 writes):
 
@@ -98,11 +97,6 @@ def _distribute(scene: Scene) -> str:
         return "serial"
     if not isinstance(scene.fluid, FluidSolver):
         return "replicated: the fluid is not a fluid_sph FluidSolver"
-    if scene.coupling is not None and getattr(scene.coupling, "surface_ghosts", False):
-        return (
-            "replicated: every rank computes the whole fluid (the surface ghosts of "
-            "coupling.surface_ghosts are not divided over ranks yet)"
-        )
     from fluid_sph.distributed import DistributedFluid
 
     scene.fluid = DistributedFluid(scene.fluid, _world())

@@ -240,15 +240,26 @@ SCENES = {
     "hydrostatic-tank": (["run", "hydrostatic-tank", "--dp", "0.04", "--t-end", "0.1"], 1e-9),
     "dam-break-column": (["run", "dam-break-column", "--dp", "0.03", "--t-end", "0.12", "--set",
                           "column_x=0.5"], 1e-7),
-    "hydrostatic-plate": (["run", "hydrostatic-plate", "--t-end", "0.02"], 1e-9),
+    # the plate's DOLFINx solid is divided over the ranks too, and the penalty springs
+    # amplify its round-off: with the fluid whole on every rank (only the solid divided)
+    # 2 ranks already differ from 1 by 5e-10 (deflection) to 7e-7 (the largest
+    # penetration, ke, vmax: small, noisy figures) of each column over 0.1 s; divided, 2e-9
+    # to 2e-6. Tolerances: 1e-7 for the physics columns, 1e-4 for those three
+    "hydrostatic-plate": (["run", "hydrostatic-plate", "--t-end", "0.1"],
+                          {"": 1e-7, "penetration_max_m": 1e-4, "ke_J": 1e-4,
+                           "vmax_m_s": 1e-4}),
+    # surface images across the moving cylinder's curved face: images off their particle's
+    # slab, the case the three-support halo is for
+    "moving-column-ghosts": (["run", "moving-column", "--dp", "0.025", "--t-end", "0.25", "--set", "x_start=0.74",
+                              "--set", "surface_ghosts=true"], 1e-7),
 }  # fmt: skip
 
 
 @pytest.mark.parametrize("name", list(SCENES))
 def test_fsi_run_on_two_ranks_matches_one(tmp_path, name):
     """`fsi run` under `mpiexec -n 2` against one process, every history column at every
-    sample. The fluid is divided (the plate's, with surface ghosts, stays whole on every
-    rank and says so). Tolerance: 1e-9 of each column's largest value for the fluid
+    sample, with the fluid divided (the plate's with its surface images, whose halo is
+    three supports wide). Tolerance: 1e-9 of each column's largest value for the fluid
     figures (round-off of the sums' order, grown over a few hundred steps: measured up to
     6e-12 on the 2D dam break); 1e-7 for the raw contact force of the column, whose
     penalty springs turn the positions' round-off into force differences ~1e4 times
@@ -258,13 +269,10 @@ def test_fsi_run_on_two_ranks_matches_one(tmp_path, name):
     one = _fsi(args, tmp_path / "one", 1)
     two = _fsi(args, tmp_path / "two", 2)
     assert two["mpi_ranks"] == 2
-    if name == "hydrostatic-plate":
-        assert two["fluid_over_ranks"].startswith("replicated")
-    else:
-        assert two["fluid_over_ranks"] == "distributed"
-        per_rank = two["distributed"]["particles_per_rank"]
-        assert len(per_rank) == 2 and sum(per_rank) == one["particles"]["total"]
-        assert min(per_rank) > 0.3 * one["particles"]["total"]
+    assert two["fluid_over_ranks"] == "distributed"
+    per_rank = two["distributed"]["particles_per_rank"]
+    assert len(per_rank) == 2 and sum(per_rank) == one["particles"]["total"]
+    assert min(per_rank) > 0.2 * one["particles"]["total"]
     assert two["particles"] == one["particles"]
     _assert_histories_agree(_history(tmp_path / "one"), _history(tmp_path / "two"), tol)
     # one particle series, written once (gathered to rank 0), the same frames and particles
@@ -290,10 +298,12 @@ def _assert_histories_agree(a, b, tol):
     component within tol of the largest force (fz on the column is round-off only)."""
     assert a.shape == b.shape
     forces = [c for c in a.dtype.names if c.endswith("_N")]
+    tols = tol if isinstance(tol, dict) else {"": tol}
     for col in a.dtype.names:
         ref = ["e_total_J"] if col == "energy_drift_J" else forces if col in forces else [col]
         scale = max(max(np.nanmax(np.abs(a[r])) for r in ref), 1e-30)
-        assert np.allclose(a[col], b[col], rtol=0, atol=tol * scale, equal_nan=True), col
+        atol = tols.get(col, tols[""]) * scale
+        assert np.allclose(a[col], b[col], rtol=0, atol=atol, equal_nan=True), col
 
 
 def test_restart_on_two_ranks_is_bit_identical_and_on_one_agrees(tmp_path):
