@@ -775,6 +775,13 @@ class GlobalView:
     def state(self) -> GatheredState:
         return self._state
 
+    @property
+    def local_state(self) -> ParticleState:
+        """This rank's particles: a gauge that reduces (sums, maxima) reads these and
+        combines the ranks' parts with ``allreduce_sum`` / ``allreduce_max``, instead of
+        gathering every particle every sample."""
+        return self._fluid.local.state
+
     def __getattr__(self, name):
         return getattr(self._fluid, name)
 

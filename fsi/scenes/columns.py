@@ -16,6 +16,7 @@ import numpy as np
 from fluid_sph.kernels import w as kernel_w
 
 from ..params import Param, ParameterError
+from . import common
 
 SECTIONS = ("square", "diamond", "hollow-cylinder")
 
@@ -259,22 +260,23 @@ def check_user_solid(solid, tank_lo, tank_hi) -> None:
 
 def shepard_velocity(fluid, point: np.ndarray) -> np.ndarray:
     """Kernel-weighted (Shepard) fluid velocity (dim,) at ``point``, m/s; NaN if no water."""
-    s = fluid.state
+    s, total, _ = common.partial(fluid)  # this rank's particles, summed over the ranks
     cfg = fluid.cfg
     fl = s.kind == 0
     d = s.x[fl] - point
     r2 = np.einsum("ij,ij->i", d, d)
     sel = np.flatnonzero(r2 < cfg.support**2)
-    if sel.size == 0:
-        return np.full(cfg.dim, math.nan)
     idx = np.flatnonzero(fl)[sel]
     wk = kernel_w(np.sqrt(r2[sel]), cfg.h, cfg.kernel, cfg.dim) * s.m[idx] / s.rho[idx]
-    if wk.sum() <= 0:
+    sums = total(np.concatenate([(wk[:, None] * s.v[idx]).sum(axis=0), [wk.sum()]]))
+    if sums[-1] <= 0:
         return np.full(cfg.dim, math.nan)
-    return (wk[:, None] * s.v[idx]).sum(axis=0) / wk.sum()
+    return sums[:-1] / sums[-1]
 
 
-def surface_elevation(x, kind, point_xy, radius: float, dp: float, depth: float) -> float:
+def surface_elevation(
+    x, kind, point_xy, radius: float, dp: float, depth: float, maximum=float
+) -> float:
     """Free-surface elevation eta (m) above the still depth next to a horizontal point.
 
     The surface is taken half a spacing above the highest fluid particle whose horizontal
@@ -284,10 +286,13 @@ def surface_elevation(x, kind, point_xy, radius: float, dp: float, depth: float)
     Args:
         x: (N, 3) positions, m. kind: (N,) 0 = fluid. point_xy: (2,) m.
         radius: horizontal search radius, m. dp: particle spacing, m. depth: still depth h, m.
+        maximum: combines the highest particle over MPI ranks (``common.partial``'s third
+            item) when x holds one rank's particles.
     """
     fl = kind == 0
     d = x[fl, :2] - np.asarray(point_xy, dtype=float)
     sel = np.einsum("ij,ij->i", d, d) < radius * radius
-    if not sel.any():
+    top = maximum(float(x[fl][sel, 2].max()) if sel.any() else -math.inf)
+    if top == -math.inf:
         return math.nan
-    return float(x[fl][sel, 2].max() + 0.5 * dp - depth)
+    return float(top + 0.5 * dp - depth)

@@ -218,20 +218,37 @@ def resolution_check(values: dict, *lengths: tuple[str, float]) -> None:
             )
 
 
+def _sum_here(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.float64)
+
+
+def partial(fluid):
+    """(particles, sum, maximum) for a gauge that reduces over the particles.
+
+    For a fluid divided over MPI ranks (the runner's view of a
+    :class:`fluid_sph.distributed.DistributedFluid`) the particles are this rank's and
+    ``sum(array)`` / ``maximum(number)`` combine every rank's parts (collective: every rank
+    samples the gauges); otherwise the particles are all of them and both return their
+    argument. Reading ``fluid.state`` instead would gather every particle every sample.
+    """
+    if hasattr(fluid, "local_state"):
+        return fluid.local_state, fluid.allreduce_sum, fluid.allreduce_max
+    return fluid.state, _sum_here, float
+
+
 def shepard_pressure(fluid, point: np.ndarray) -> float:
     """Kernel-weighted (Shepard) pressure of the fluid particles at ``point`` (dim,), Pa."""
-    s = fluid.state
+    s, total, _ = partial(fluid)
     cfg = fluid.cfg
     fl = s.kind == 0
     d = s.x[fl] - point
     r = np.sqrt((d * d).sum(axis=1))
     sel = r < cfg.support
-    if not sel.any():
-        return math.nan
     from fluid_sph.kernels import w
 
     wk = w(r[sel], cfg.h, cfg.kernel, cfg.dim) * s.m[fl][sel] / s.rho[fl][sel]
-    return float((wk * s.p[fl][sel]).sum() / wk.sum())
+    wp, ws, n = total([(wk * s.p[fl][sel]).sum(), wk.sum(), np.count_nonzero(sel)])
+    return math.nan if n == 0 else float(wp / ws)
 
 
 def clamped_plate(

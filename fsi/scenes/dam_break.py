@@ -94,9 +94,10 @@ def build(values: dict) -> Scene:
     band = v["front_band"] or max(3.0 * dp, 0.05 * col_h)
 
     def front(pr):
-        s = pr.fluid.state
+        s, _, largest = common.partial(pr.fluid)  # this rank's particles, max over ranks
         sel = (s.kind == 0) & (s.x[:, -1] < band)
-        return [float(s.x[sel, 0].max()) if sel.any() else math.nan]
+        x = largest(float(s.x[sel, 0].max()) if sel.any() else -math.inf)
+        return [x if x > -math.inf else math.nan]
 
     e_start = {}
 

@@ -344,11 +344,11 @@ def build(values: dict) -> Scene:
         res = getattr(pr, "contact", None)
         n = res.n_contacts if res is not None else 0
         pen = res.max_penetration if res is not None else 0.0
-        s = pr.fluid.state
+        s, total, largest = common.partial(pr.fluid)  # this rank's, over the ranks
         fl = s.kind == 0
         v2 = (s.v[fl] ** 2).sum(axis=1)
-        ke = 0.5 * float(np.sum(s.m[fl] * v2))
-        return [n, pen, ke, float(np.sqrt(v2.max()))]
+        ke = 0.5 * float(total([np.sum(s.m[fl] * v2)])[0])
+        return [n, pen, ke, float(np.sqrt(largest(float(v2.max()) if v2.size else 0.0)))]
 
     # ---------------------------------------------------------------- results
     w_ref = plate_theory_deflection(v)

@@ -101,19 +101,21 @@ def build(values: dict) -> Scene:
 
     def pressures(pr):
         fl = pr.fluid
-        s = fl.state
+        s, total, _ = common.partial(fl)  # this rank's particles, summed over the ranks
         sel = is_bed[s.pid]
-        f_bed = -np.sum(s.m[sel] * s.acc[sel, -1])  # fluid pushes the bed down
+        f_bed = float(total([-np.sum(s.m[sel] * s.acc[sel, -1])])[0])  # fluid pushes the bed
         return [common.shepard_pressure(fl, probe), f_bed / area]
 
     def motion(pr):
-        s = pr.fluid.state
+        s, total, largest = common.partial(pr.fluid)
         fl = s.kind == 0
         z = s.x[fl, -1]
-        top_layer = z > z.max() - 0.5 * dp
-        speed = np.sqrt((s.v[fl] ** 2).sum(axis=1)).max()
+        z_top = largest(float(z.max()) if z.size else -math.inf)
+        top_layer = z > z_top - 0.5 * dp
+        z_sum, n_top = total([z[top_layer].sum(), np.count_nonzero(top_layer)])
+        speed = largest(float(np.sqrt((s.v[fl] ** 2).sum(axis=1)).max()) if z.size else 0.0)
         ke = 0.0 if pr.fluid.energy is None else pr.fluid.energy[0]
-        return [float(z[top_layer].mean()), ke, float(speed)]
+        return [float(z_sum / n_top), ke, float(speed)]
 
     p_probe_ref = rho0 * g * (depth - v["probe_height"])
     mass = float(state.m[state.kind == 0].sum())

@@ -224,10 +224,10 @@ def build(values: dict, solid=None) -> Scene:
     def motion(pr):
         u, a, x = velocity_profile(pr.t, rest, ramp_end, speed)
         lead = v["x_start"] + float(x) + half_x
-        s = pr.fluid.state
+        s, _, top_of = common.partial(pr.fluid)  # this rank's particles, max over ranks
         eta = columns.surface_elevation(
             s.x, s.kind, (lead + th + 0.5 * dp, yc + (0.5 * dp if half else 0.0)),
-            1.5 * dp, dp, h,
+            1.5 * dp, dp, h, maximum=top_of,
         )  # fmt: skip
         return [eta, float(u), float(a), v["x_start"] + float(x)]
 
