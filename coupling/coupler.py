@@ -459,9 +459,7 @@ def run_staggered(
         if over_ranks is None:
             return res
         n_nodes = res.node_forces.size
-        packed = np.concatenate(
-            [res.node_forces.ravel(), [res.n_contacts, res.potential_energy]]
-        )
+        packed = np.concatenate([res.node_forces.ravel(), [res.n_contacts, res.potential_energy]])
         tot = over_ranks(packed)
         return dataclasses.replace(
             res,

@@ -52,9 +52,7 @@ class SurfaceTopology:
         if seg.shape[0] == 0:
             raise ValueError("the solid has no wetted segments (segments has 0 rows)")
         if mass.shape != (seg.shape[0],):
-            raise ValueError(
-                f"segment_mass must have shape ({seg.shape[0]},), got {mass.shape}"
-            )
+            raise ValueError(f"segment_mass must have shape ({seg.shape[0]},), got {mass.shape}")
         if np.any(mass <= 0.0):
             raise ValueError("segment_mass must be > 0 kg for every segment")
         if seg.min() < 0 or seg.max() >= self.n_nodes:

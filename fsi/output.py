@@ -445,8 +445,10 @@ class ParticleWriter:
                     kind = ds.attrs.get("kind")
                     if kind is None:  # a file from before the kind was stored
                         shp = ds.shape
-                        kind = "Scalar" if len(shp) == 1 else {3: "Vector", 9: "Tensor"}.get(
-                            shp[1], "Matrix"
+                        kind = (
+                            "Scalar"
+                            if len(shp) == 1
+                            else {3: "Vector", 9: "Tensor"}.get(shp[1], "Matrix")
                         )
                     dt, prec = _XDMF_TYPES[(ds.dtype.kind, ds.dtype.itemsize)]
                     meta.append((fname, str(kind), ds.shape, dt, prec))

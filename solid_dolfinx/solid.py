@@ -623,9 +623,7 @@ class ElasticSolid:
         """
         dim = self.dim
         own = self.node_key[: self.n_own]
-        local = np.hstack(
-            [a.reshape(-1, dim) for a in (self._u_own, self._v_own, self._f_surf)]
-        )
+        local = np.hstack([a.reshape(-1, dim) for a in (self._u_own, self._v_own, self._f_surf)])
         keys = np.concatenate(self.comm.allgather(own))
         data = np.concatenate(self.comm.allgather(local), axis=0)
         order = np.argsort(keys, kind="stable")

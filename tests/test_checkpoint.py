@@ -330,7 +330,9 @@ def test_a_solid_without_the_checkpoint_verbs_is_refused_by_name(tmp_path):
     x, seg = column_surface("square", center=(0.96, 0.0), size=0.12, height=0.75,
                             element_size=0.04)  # fmt: skip
     out = tmp_path / "user"
-    with pytest.raises(checkpoint.CheckpointError, match=r"_PlainSolid has no checkpoint_state\(\)"):
+    with pytest.raises(
+        checkpoint.CheckpointError, match=r"_PlainSolid has no checkpoint_state\(\)"
+    ):
         fsi.run("dam-break-column", solid=_PlainSolid(x, seg), out=out, progress=False,
                 t_end=0.01, dp=0.03, snapshot_times="none", checkpoint_interval=0.005)  # fmt: skip
     assert not out.exists()
