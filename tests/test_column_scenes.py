@@ -387,3 +387,21 @@ def test_elastic_column_on_two_ranks_matches_serial(tmp_path):
         scale = np.abs(h1[k]).max()
         assert scale > (10.0 if k == "fx_N" else 1e3)  # the wave has hit the column
         np.testing.assert_allclose(h2[k], h1[k], rtol=0, atol=1e-9 * scale, err_msg=k)
+
+
+@pytest.mark.parametrize("dp", [0.02, 0.0175])
+def test_moving_column_water_keeps_off_the_walls_at_any_spacing(dp):
+    """A tank side that is not a whole number of spacings (the half width 0.15 m is 7.5
+    spacings at dp 0.02 m) must not round the water up onto the wall's first layer: every
+    fluid particle stays at least one spacing from every wall particle (before the fix a
+    fluid and a wall particle coincided at y = 0.30 m and the first step gave NaN)."""
+    sc = fsi.api.build_scene("moving-column", dp=dp, t_end=0.01)
+    s = sc.fluid.state
+    fl, wall = s.x[s.kind == 0], s.x[s.kind != 0]
+    near = wall[
+        np.any(wall > fl.max(axis=0) - dp, axis=1) | np.any(wall < fl.min(axis=0) + dp, axis=1)
+    ]
+    d = np.sqrt(((fl[:, None, :] - near[None, :, :]) ** 2).sum(axis=2)).min()
+    assert d >= dp * (1 - 1e-6)
+    sc.fluid.step()  # finite
+    assert np.all(np.isfinite(sc.fluid.state.x))

@@ -160,6 +160,15 @@ def tank_fluid(v: dict, tank_lo, tank_hi, blocks, polygon, thickness: float, hal
     dp, g = v["dp"], v["gravity"]
     fx = np.concatenate([setup.block(lo, hi, dp) for lo, hi in blocks])
     keep = outside_distance(fx[:, :2], polygon) >= thickness * (1.0 - 1e-6)
+    # a block side that is not a whole number of spacings rounds up to one layer more when
+    # its fraction is >= 1/2, which puts that layer on the wall's first layer (e.g. the
+    # moving column's half width 0.15 m at dp 0.02 m: 7.5 spacings): keep the water half a
+    # spacing inside every walled side, as on a whole number of spacings
+    tol = 0.5 * dp * (1.0 - 1e-6)
+    lo, hi = np.asarray(tank_lo, dtype=float), np.asarray(tank_hi, dtype=float)
+    keep &= (fx[:, 0] <= hi[0] - tol) & (fx[:, 1] <= hi[1] - tol)  # the top is open
+    keep &= (fx[:, 0] >= lo[0] + tol) & (fx[:, 2] >= lo[2] + tol)
+    keep &= half | (fx[:, 1] >= lo[1] + tol)  # y-: the symmetry plane when half
     fx = np.ascontiguousarray(fx[keep])
     layers = layers_for(v)
     wx = tank_walls(tank_lo, tank_hi, dp, layers, half)
