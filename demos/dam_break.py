@@ -46,4 +46,7 @@ for dp in spacings:
     say(
         f"{dp:8.4f} {n:10d} {res.summary['wall_time_s']:9.1f} {r['front_final_m']:10.4f} {err:9.3f}"
     )
+if "distributed" in res.summary:  # under mpiexec -n N: how the last run divided the fluid
+    dist = res.summary["distributed"]
+    say(f"particles per rank: {dist['particles_per_rank']} ({dist['decomposition']})")
 say("outputs in results/demo-dam-break/ (open particles.xdmf in ParaView)")

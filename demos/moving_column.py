@@ -47,4 +47,6 @@ for section in sections:
         f"{100 * r['force_vs_morison_eta_relative_error']:+6.1f}% "
         f"{res.summary['wall_time_s']:9.1f}"
     )
+if "distributed" in res.summary:  # under mpiexec -n N: how the fluid was divided
+    say(f"particles per rank: {res.summary['distributed']['particles_per_rank']}")
 say("outputs in results/demo-moving-column/ (forces.png, eta.png, summary.json)")

@@ -102,4 +102,6 @@ say(
     f"spring column: largest sway {1e3 * column.u_max:.3f} mm "
     f"(static sway under the peak force: {1e3 * f_static / column.k:.3f} mm)"
 )
+if "distributed" in res.summary:  # under mpiexec -n N: how the fluid was divided
+    say(f"particles per rank: {res.summary['distributed']['particles_per_rank']}")
 say("outputs in results/demo-spring-column/")
