@@ -686,7 +686,8 @@ class DistributedFluid:
         return {
             "ranks": self.size,
             "threads_per_rank": self._threads,
-            "decomposition": f"slabs along axis {self.axis}, balanced by particle count",
+            "decomposition": f"slabs along axis {self.axis}, balanced by cost (fluid particle 1, "
+            f"boundary particle {self.boundary_weight:g})",
             "cuts_m": [float(c) for c in self.decomp.cuts],
             "particles_per_rank": counts,
             "particles_per_rank_min_max_over_run": [int(self.counts_min), int(self.counts_max)],
