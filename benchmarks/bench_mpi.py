@@ -58,7 +58,7 @@ def worker(args) -> None:
     c0 = getattr(fluid, "comm_time", 0.0)
     tm = fluid.timings
     busy0 = tm["search"] + tm["rates"] + tm["advance"]
-    h0 = len(getattr(fluid, "halo_counts", []))
+    h0 = (getattr(fluid, "halo_received", 0), getattr(fluid, "halo_evaluations", 0))
     t0 = time.perf_counter()
     for _ in range(args.steps):
         fluid.step()
@@ -78,10 +78,11 @@ def worker(args) -> None:
         out["fluid_particles_per_rank"] = comm.allgather(
             int(np.count_nonzero(fluid.state.kind == 0))
         )
-        halo = fluid.halo_counts[h0:]
+        halo_n = fluid.halo_received - h0[0]
+        halo_k = max(fluid.halo_evaluations - h0[1], 1)
         out.update(
             comm_share=comm_s / wall,
-            halo_per_rank=comm.allreduce(sum(halo) / max(len(halo), 1)) / comm.size,
+            halo_per_rank=comm.allreduce(halo_n / halo_k) / comm.size,
             particles_per_rank=fluid.particle_counts(),
             rebalances=fluid.rebalances,
             record_bytes=8 * (2 * 3 + 5),

@@ -237,7 +237,7 @@ class LoopState:
         ghost_x: (n, dim) the solid's surface nodes at the last image update, m, or None
             (the images' surface velocity is the displacement since then over the time,
             ``ghost_velocity="solid"``). ghost_t: the solid's clock then, s.
-        info: the loop's running figures (steps, solid_steps, substeps_max, dt_first,
+        info: the loop's running figures (solid_steps, substeps_max, dt_first,
             dt_min, dt_max, contacts_max, penetration_max, stiffness_max).
         timings: wall time in fluid, contact, solid, observer, s.
         limits: how often each candidate (fluid, solid, contact) set the step.
@@ -252,7 +252,6 @@ class LoopState:
     ghost_t: float = 0.0
     info: dict = field(
         default_factory=lambda: {
-            "steps": 0,
             "solid_steps": 0,
             "substeps_max": 0,
             "dt_first": math.nan,
@@ -597,7 +596,6 @@ def run_staggered(
         timings["fluid"] += (t1 - t0) + (t4 - t3)
         timings["contact"] += t2 - t1
         timings["solid"] += t5 - t4
-        info["steps"] = step
         info["solid_steps"] += n_sub
         info["substeps_max"] = max(info["substeps_max"], n_sub)
         if step == 1:
@@ -613,11 +611,11 @@ def run_staggered(
 
     return {
         "policy": settings.policy,
-        "steps": info["steps"],
+        "steps": loop.step,
         "solid_steps": info["solid_steps"],
         "substeps_max": info["substeps_max"],
-        "dt_min_s": info["dt_min"] if info["steps"] else math.nan,
-        "dt_max_s": info["dt_max"] if info["steps"] else math.nan,
+        "dt_min_s": info["dt_min"] if loop.step else math.nan,
+        "dt_max_s": info["dt_max"] if loop.step else math.nan,
         "dt_first_s": info["dt_first"],
         "dt_c_s": contact.settings.dt_c,
         "contacts_max": info["contacts_max"],

@@ -166,11 +166,14 @@ class SlabDecomposition:
         return lo, hi
 
 
+#: SimulationUnstable's constructor arguments, in order
+_UNSTABLE_FIELDS = ("step", "time", "quantity", "value", "particle", "position", "suggestion")
+
+
 def _diagnosis(exc: BaseException, rank: int) -> dict:
     """A picklable record of a guard's (or any) failure on one rank."""
     if isinstance(exc, SimulationUnstable):
-        keys = ("step", "time", "quantity", "value", "particle", "position", "suggestion")
-        d = {k: getattr(exc, k, None) for k in keys}
+        d = {k: getattr(exc, k, None) for k in _UNSTABLE_FIELDS}
         d["kind"] = "unstable"
     else:
         d = {"kind": "error", "message": f"{type(exc).__name__}: {exc}"}
@@ -183,7 +186,8 @@ class DistributedFluid:
 
     It offers the fluid verbs the coupler and the runner use (``compute_rates``,
     ``stable_dt``, ``add_forces``, ``advance``, ``step``) with the same meaning; ``state``
-    is this rank's particles, :meth:`gather_state` every rank's (for gauges and output).
+    is this rank's particles (:class:`GlobalView` shows gauges every rank's,
+    :meth:`gather_to_root` gives a writer them).
     Energies (``energy``, ``energy0``, ``external_work``, ``energy_error_estimate``) are
     global sums.
 
@@ -192,11 +196,13 @@ class DistributedFluid:
             builds it today; this rank keeps its slab of it.
         comm: mpi4py communicator.
         axis: slab axis (None: the longest side of the particles' bounding box).
-        rebalance_threshold: recompute the cuts when max(n_r) / mean(n_r) - 1 exceeds it (> 0).
+        rebalance_threshold: recompute the cuts when max(w_r) / mean(w_r) - 1 of the ranks'
+            balance weights (:meth:`loads`) exceeds it (> 0).
         rebalance_interval: steps between imbalance checks (>= 1).
         threads: Numba threads per rank (None: ``default_threads``).
         cuts: (R - 1,) interior cut positions along the axis, m, increasing (None: balanced
-            by particle count); the first rebalance above the threshold replaces them.
+            by cost, see ``boundary_weight``); the first rebalance above the threshold
+            replaces them.
         boundary_weight: the cost of a boundary particle against a fluid particle's in the
             balance, in [0, 1] (module constant ``BOUNDARY_WEIGHT``: wall-wall pairs are
             skipped, so a wall particle costs its fluid neighbours only).
@@ -285,10 +291,11 @@ class DistributedFluid:
         self.external_work = 0.0
         self.energy_error_estimate = 0.0
         self.rebalances = 0
-        self.halo_counts: list[int] = []  # halo particles received per rates evaluation
+        # halo particles received: in the last rates evaluation, and in all of them
+        self.halo_last = 0
+        self.halo_received = 0
+        self.halo_evaluations = 0
         self.comm_time = 0.0  # s in halo exchange, migration and reductions
-        self._gathered = None
-        self._gathered_key = None
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
 
@@ -514,8 +521,7 @@ class DistributedFluid:
         if first is None:
             return
         if first["kind"] == "unstable":
-            keys = ("step", "time", "quantity", "value", "particle", "position", "suggestion")
-            exc = SimulationUnstable(*(first[k] for k in keys))
+            exc = SimulationUnstable(*(first[k] for k in _UNSTABLE_FIELDS))
             exc.rank = first["rank"]
             raise exc
         raise RuntimeError(f"rank {first['rank']} failed: {first['message']}")
@@ -549,11 +555,12 @@ class DistributedFluid:
         recv = self.comm.alltoall(send)
         got = [r for r in recv if r is not None and r.shape[0]]
         self.comm_time += _time.perf_counter() - t0
+        self.halo_last = sum(r.shape[0] for r in got)
+        self.halo_received += self.halo_last
+        self.halo_evaluations += 1
         if not got:
-            self.halo_counts.append(0)
             return None
         h = np.concatenate(got)
-        self.halo_counts.append(h.shape[0])
         return HaloBatch(
             x=np.ascontiguousarray(h[:, :dim]),
             v=np.ascontiguousarray(h[:, dim : 2 * dim]),
@@ -615,7 +622,7 @@ class DistributedFluid:
         """Particles on each rank, (R,) (collective)."""
         return [int(n) for n in self.comm.allgather(self.local.state.n)]
 
-    def rebalance(self, force: bool = False) -> bool:
+    def rebalance(self) -> bool:
         """Recompute the cuts when the imbalance exceeds the threshold (collective).
 
         Returns:
@@ -626,7 +633,7 @@ class DistributedFluid:
         self.counts_min = min(self.counts_min, int(counts.min()))
         load = self.loads()
         mean = load.mean()
-        if not force and (mean == 0 or load.max() / mean - 1.0 <= self.rebalance_threshold):
+        if mean == 0 or load.max() / mean - 1.0 <= self.rebalance_threshold:
             return False
         st = self.local.state
         cuts = balanced_cuts(self.comm, st.x[:, self.axis], weight=self._cost(st.kind))
@@ -634,25 +641,6 @@ class DistributedFluid:
         self._migrate()
         self.rebalances += 1
         return True
-
-    def gather_state(self) -> ParticleState:
-        """Every rank's particles, ordered by particle id, on every rank (collective).
-
-        Cached until the next step, so several gauges of one sample share one gather.
-        """
-        key = (self.local.step_count, self.local.rate_evaluations)
-        if self._gathered is not None and self._gathered_key == key:
-            return self._gathered
-        import time as _time
-
-        t0 = _time.perf_counter()
-        parts = self.comm.allgather(self.local.state)
-        g = _concat(parts)
-        order = np.argsort(g.pid, kind="stable")
-        g = _subset(g, order)
-        self._gathered, self._gathered_key = g, key
-        self.comm_time += _time.perf_counter() - t0
-        return g
 
     def gather_to_root(self, names, root: int = 0) -> dict | None:
         """The named :class:`ParticleState` fields of every rank, in particle-id order, on
@@ -680,9 +668,9 @@ class DistributedFluid:
     def summary(self) -> dict:
         """What the decomposition did (collective)."""
         counts = self.particle_counts()
-        halo = np.array(self.halo_counts or [0])
-        halo_mean = self.comm.allreduce(float(halo.mean())) / self.size
-        comm_max = self.comm.allreduce(self.comm_time, op=_max_op())
+        halo = self.halo_received / max(self.halo_evaluations, 1)
+        halo_mean = self.comm.allreduce(halo) / self.size
+        comm_max = self.allreduce_max(self.comm_time)
         return {
             "ranks": self.size,
             "threads_per_rank": self._threads,
@@ -696,12 +684,6 @@ class DistributedFluid:
             "halo_particles_mean_per_rank": halo_mean,
             "communication_time_s_max_rank": comm_max,
         }
-
-
-def _max_op():
-    from mpi4py import MPI
-
-    return MPI.MAX
 
 
 class GatheredState:

@@ -281,7 +281,7 @@ class _Recorder:
         """The fluid as gauges and writers see it: a divided fluid's every rank's particles
         (gathered field by field, collective) through :class:`fluid_sph.distributed.GlobalView`."""
         fl = self.scene.fluid
-        if fl is None or not hasattr(fl, "gather_state"):
+        if fl is None or not hasattr(fl, "gather_to_root"):  # not divided over ranks
             return fl
         if getattr(self, "_view", None) is None or self._view._fluid is not fl:
             from fluid_sph.distributed import GlobalView

@@ -69,7 +69,7 @@ def test_halo_sums_equal_serial_sums(dim, dp):
     a, w = s.x[:, 0], serial.cfg.support
     theirs = dist.decomp.owner(s.x) != world.rank
     expected = int(np.count_nonzero(theirs & (a >= lo - w) & (a < hi + w)))
-    assert dist.halo_counts == [expected] and expected > 0
+    assert dist.halo_last == expected > 0 and dist.halo_evaluations == 1
     g = world.allgather(
         (dist.state.pid, dist.state.acc.copy(), dist.state.drho.copy(), dist.state.de.copy())
     )
@@ -98,17 +98,15 @@ def test_steps_match_serial(dim, dp, steps):
         dt_d = dist.step()
         assert dt_d == pytest.approx(dt_s, rel=1e-12)
     assert dist.time == pytest.approx(serial.time, rel=1e-12)
-    g = dist.gather_state()
-    s = serial.state
-    x, v, rho = _by_pid(s.pid, s.x, s.v, s.rho)
-    assert np.array_equal(g.pid, np.sort(s.pid))
-    for got, ref in ((g.x, x), (g.v, v), (g.rho, rho)):
-        assert np.abs(got - ref).max() <= 1e-9 * max(np.abs(ref).max(), 1e-30)
     # gauges see every rank's particles through GlobalView, field by field, in id order
     view = GlobalView(dist)
-    assert view.state.n == s.n and view.n_fluid == serial.n_fluid
-    assert np.array_equal(view.state.x, g.x) and np.array_equal(view.state.kind, g.kind)
-    assert view.time == dist.time
+    g = view.state
+    s = serial.state
+    x, v, rho, kind = _by_pid(s.pid, s.x, s.v, s.rho, s.kind)
+    assert g.n == s.n and view.n_fluid == serial.n_fluid and view.time == dist.time
+    assert np.array_equal(g.pid, np.sort(s.pid)) and np.array_equal(g.kind, kind)
+    for got, ref in ((g.x, x), (g.v, v), (g.rho, rho)):
+        assert np.abs(got - ref).max() <= 1e-9 * max(np.abs(ref).max(), 1e-30)
     e_ser = sum(serial.energy)
     assert sum(dist.energy) == pytest.approx(e_ser, rel=1e-12)
 
@@ -168,7 +166,19 @@ def test_threads_do_not_oversubscribe():
     assert dist.summary()["threads_per_rank"] == dist._threads
 
 
-def test_balanced_cuts_split_evenly():
+@pytest.mark.mpi
+@pytest.mark.parametrize("dim,dp", [(2, 0.02), (3, 0.04)])
+def test_cuts_balance_the_cost(dim, dp):
+    """The automatic cuts give each rank the same cost (fluid 1, boundary particle
+    BOUNDARY_WEIGHT) to within one lattice plane of particles, the granularity of a cut
+    through a lattice: at most the rebalance threshold (10 %) here."""
+    world = _world()
+    dist = DistributedFluid(api.build_scene("dam-break", dim=dim, dp=dp, t_end=1.0).fluid, world)
+    load = dist.loads()
+    assert load.max() / load.mean() - 1.0 <= dist.rebalance_threshold
+
+
+def test_slab_owner_and_bounds():
     """On one rank the cuts are empty; the slab owner follows the cuts (serial check of the
     pieces the mpi tests rely on)."""
     from mpi4py import MPI
@@ -207,7 +217,7 @@ def test_two_ranks():
     from _mpi import run_marked_mpi
 
     r = run_marked_mpi(__file__, timeout=600)
-    assert "7 passed" in r.stdout
+    assert "9 passed" in r.stdout
 
 
 # ----------------------------------------------------- fsi run under mpiexec -n 2 (the CLI)
