@@ -285,6 +285,8 @@ class DistributedFluid:
         self.local = FluidSolver(cfg, local_state)
         self.local.c_ref = solver.c_ref  # the same reference on every rank (from the whole set)
         self.local.set_halo_provider(self._halo)
+        if solver._cover_provider is not None:
+            self.local.set_cover_provider(solver._cover_provider)
         self.energy = solver.energy
         self.energy0 = None
         self.energy_scale = None
@@ -368,6 +370,14 @@ class DistributedFluid:
         images is then present, and the force on them (``ghost_forces``) is complete.
         """
         self.local.set_ghost_provider(provider)
+
+    def set_cover_provider(self, provider) -> None:
+        """Walls inside a solid (see :meth:`FluidSolver.set_cover_provider`).
+
+        Each rank leaves out its own covered walls; they travel in the halo with zero mass,
+        so no rank's sums see them.
+        """
+        self.local.set_cover_provider(provider)
 
     # -- verbs -------------------------------------------------------------------------
     def compute_rates(self) -> None:

@@ -68,6 +68,10 @@ class FluidConfig:
         reach: neighbour cells per support radius (1 or 2).
         threads: Numba threads for the kernels (None: all for >= 20,000 particles, else 1;
             tiny problems lose more to thread synchronisation than they gain).
+        wall_tension: False floors the wall particles' pressure at 0 (a dynamic boundary
+            particle then pushes but never pulls: water leaves a floor that a body sweeps
+            it off, as the tension-free wall of DualSPHysics' dynamic boundaries, which
+            floor the wall density at rho0); True: the walls' EOS pressure as it is.
         sort_interval: put the particles in cell order every this many rates evaluations
             (memory locality only; 0 = never; the rates find neighbours through a fresh
             cell list every evaluation either way).
@@ -93,6 +97,7 @@ class FluidConfig:
     reach: int = 2
     threads: int | None = None
     sort_interval: int = 10
+    wall_tension: bool = True
 
     def __post_init__(self):
         check_range("dim", self.dim, (2, 3))
@@ -170,6 +175,9 @@ class FluidSolver:
         self._ext_power = 0.0
         self._ghost_provider = None  # set_ghost_provider: extra halo particles per evaluation
         self._halo_provider = None  # set_halo_provider: other ranks' particles (distributed)
+        self._cover_provider = None  # set_cover_provider: walls inside a solid, left out
+        #: number of wall particles the cover provider left out of the last evaluation
+        self.covered_walls = 0
         self._suspects = 0  # particles the last leap-frog flagged for the guards
         self._ghost_power = 0.0
         #: (G, dim) force of the fluid on the provider's images of the last evaluation, N
@@ -224,6 +232,8 @@ class FluidSolver:
     def update_eos(self):
         s = self.state
         pressure_and_sound_speed(s.rho, s.e, self._eos, s.p, s.c)
+        if not self.cfg.wall_tension:
+            np.maximum(s.p, 0.0, out=s.p, where=s.kind != FLUID)
 
     def _sort(self):
         """Put the local particles in cell order (counting sort, O(N)), every
@@ -259,6 +269,13 @@ class FluidSolver:
         integrator.predict_velocity(s.v, s.acc, s.kind, self._dt_prev, self._v_pred)
         self.update_eos()
         n = s.n
+        covered = self._covered(s) if self._cover_provider is not None else None
+        m_own = s.m
+        if covered is not None:
+            # walls inside a solid enter no sum: zero mass in the rates' copy (state.m keeps
+            # theirs, so the energy books do not jump)
+            m_own = s.m.copy()
+            m_own[covered] = 0.0
         ghosts = self._ghosts(s) if self._ghost_provider is not None else None
         if ghosts is not None:
             # the provider's images (walls, active: the kernel returns the force of the fluid
@@ -267,7 +284,7 @@ class FluidSolver:
             gkind = np.int8(boundaries.GHOST_KIND)
             xl = np.concatenate([s.x, ghosts.x])
             vl = np.concatenate([self._v_pred, ghosts.v])
-            m_t = np.concatenate([s.m, ghosts.m])
+            m_t = np.concatenate([m_own, ghosts.m])
             rho_t = np.concatenate([s.rho, ghosts.rho])
             p_t = np.concatenate([s.p, ghosts.p])
             c_t = np.concatenate([s.c, ghosts.c])
@@ -277,7 +294,7 @@ class FluidSolver:
             if self._ghost_provider is not None:
                 self.ghost_forces = np.zeros((0, cfg.dim))
             xl, vl = s.x, self._v_pred
-            m_t, rho_t, p_t, c_t, kind_t = s.m, s.rho, s.p, s.c, s.kind
+            m_t, rho_t, p_t, c_t, kind_t = m_own, s.rho, s.p, s.c, s.kind
         n_own = n + ng  # entries whose rates are written
         halo = None
         if self._halo_provider is not None:
@@ -330,6 +347,11 @@ class FluidSolver:
             self.ghost_forces = fg
             # work of the images on the fluid, booked with the surface's velocity
             self._ghost_power = -float(np.sum(fg * ghosts.surface_velocity))
+        if covered is not None:
+            # a covered wall keeps the density it had when the solid reached it
+            s.acc[covered] = 0.0
+            s.drho[covered] = 0.0
+            s.de[covered] = 0.0
         t2 = _time.perf_counter()
         self.timings["search"] += t1 - t0
         self.timings["rates"] += t2 - t1
@@ -370,6 +392,35 @@ class FluidSolver:
         written.
         """
         self._halo_provider = provider
+
+    def set_cover_provider(self, provider: Callable | None) -> None:
+        """Wall particles that a solid covers, left out of every evaluation (None: none).
+
+        ``provider(x, kind)`` gets the local particles' positions (N, dim) m and kinds (N,)
+        and returns the indices (or an (N,) bool mask) of the wall particles that lie inside
+        a solid, e.g. the floor's particles under a column standing in the tank or moving
+        over it. They are inside the body, not under the water: they take part in no sum
+        (zero mass in the rates' copy; their own density, energy and mass stay) and their
+        density is frozen while covered, so a floor that a moving column uncovers again
+        starts from the density it had when the column reached it. Without this, the
+        floor under a moving column loses its fluid neighbours, its continuity density
+        falls (-0.3 MPa under the moving cylinder at C = 24 m/s, -2.2 MPa at 96 m/s) and its
+        tension pulls the water at the column's foot into the faces.
+        """
+        self._cover_provider = provider
+        self.covered_walls = 0
+
+    def _covered(self, s):
+        sel = np.asarray(self._cover_provider(s.x, s.kind))
+        if sel.dtype == np.bool_:
+            sel = np.flatnonzero(sel)
+        sel = sel.astype(np.int64, copy=False)
+        if sel.size and np.any(s.kind[sel] == FLUID):
+            raise ValueError(
+                "the cover provider returned fluid particles; only walls may be covered"
+            )
+        self.covered_walls = int(sel.size)
+        return sel if sel.size else None
 
     def _ghosts(self, s):
         g = self._ghost_provider(s.x, self._v_pred, s.rho, s.p, s.c, s.m, s.kind == FLUID)

@@ -21,8 +21,13 @@ from . import common
 SECTIONS = ("square", "diamond", "hollow-cylinder")
 
 
-def solid_params(*, section: str, element_size: float, symmetry_help: str) -> list[Param]:
-    """Parameters of the column (material from Table 3: acrylic) and the contact."""
+def solid_params(
+    *, section: str, element_size: float, symmetry_help: str, cover_floor: bool,
+    wall_tension: bool,
+) -> list[Param]:  # fmt: skip
+    """Parameters of the column (material from Table 3: acrylic) and the contact; the
+    scene sets the defaults of the floor under the column (``cover_floor``) and of the
+    walls' tension (``wall_tension``)."""
     return [
         Param("section", section, "-", "column cross-section", choices=SECTIONS),
         Param("column_size", 0.12, "m", "square/diamond side, or the cylinder's outer D",
@@ -51,6 +56,14 @@ def solid_params(*, section: str, element_size: float, symmetry_help: str) -> li
               "mirror images of the fluid across the column's faces complete the kernel "
               "support there (coupling.surface_ghosts); false: the penalty springs alone, as "
               "the paper"),
+        Param("cover_floor", cover_floor, "-",
+              "leave the floor's boundary particles under the column's footprint out of the "
+              "fluid's sums (they lie inside the solid; fluid_sph FluidSolver.set_cover_"
+              "provider); false: they stay, and under a moving column their density falls "
+              "and pulls the water at its foot into the faces"),
+        Param("wall_tension", wall_tension, "-",
+              "the tank's boundary particles may pull the water (their EOS pressure as it "
+              "is); false: their pressure is floored at 0 (FluidConfig.wall_tension)"),
         Param("slsfac", 0.1, "-", "SLSFAC, penalty scale factor of eq 33", low=0.0,
               low_open=True, high=100.0),
         Param("contact_thickness", 0.0, "m", "contact thickness (0 = dp / 2)", low=0.0,
@@ -230,6 +243,39 @@ def elastic_column(v: dict, center, z0: float, z1: float, gravity: float, prescr
         gravity=(0.0, 0.0, -gravity if v["column_gravity"] else 0.0),
         name="column", **kw,
     )  # fmt: skip
+
+
+def floor_cover(polygon: np.ndarray, z_top: float, solid):
+    """The cover provider of a column (:meth:`fluid_sph.solver.FluidSolver.set_cover_provider`).
+
+    The wall particles below ``z_top`` (m) inside the column's outline ``polygon`` (k, 2),
+    moved by the mean horizontal displacement of the solid's surface nodes
+    (``surface_state``): the floor's particles under the column, fixed or driven.
+
+    Returns:
+        ``covered(x, kind) -> (c,) int64`` indices of those wall particles.
+    """
+    poly0 = np.asarray(polygon, dtype=np.float64)
+    lo0, hi0 = poly0.min(axis=0), poly0.max(axis=0)
+
+    def centre():
+        xn = np.asarray(solid.surface_state()[0])
+        return xn[:, :2].mean(axis=0) if xn.size else np.zeros(2)
+
+    c0 = centre()
+
+    def covered(x, kind):
+        shift = centre() - c0
+        lo, hi = lo0 + shift, hi0 + shift
+        cand = np.flatnonzero(
+            (kind != 0) & (x[:, 2] < z_top)
+            & (x[:, 0] > lo[0]) & (x[:, 0] < hi[0]) & (x[:, 1] > lo[1]) & (x[:, 1] < hi[1])
+        )  # fmt: skip
+        if cand.size == 0:
+            return cand
+        return cand[outside_distance(x[cand, :2], poly0 + shift) < 0.0]
+
+    return covered
 
 
 def check_user_solid(solid, tank_lo, tank_hi) -> None:

@@ -186,6 +186,7 @@ def fluid_config(values: dict, eos: EOSParams, lo, hi, symmetry=(), wall_velocit
         energy_growth=values["energy_growth"],
         symmetry=tuple(symmetry),
         wall_velocity=wall_velocity,
+        wall_tension=values.get("wall_tension", True),
     )
 
 

@@ -64,6 +64,11 @@ _solid = columns.solid_params(
     section="square", element_size=0.04,
     symmetry_help="half tank behind a symmetry plane y = column_y: auto (rigid centred "
     "column), on, off",
+    # both off by default here: at dp 0.02 m either one moves the filtered peak by more than
+    # the run-to-run spread of the spacing (cover: 28.6 -> 24.0 N; tension-free walls: 54 N,
+    # region-I RMS 3.8 -> 7.5 N), so the validated figures of the README keep the walls as
+    # they were; see README, "dam-break-column"
+    cover_floor=False, wall_tension=True,
 )  # fmt: skip
 _solid = columns.replace_param(_solid, "section", choices=("square",))
 
@@ -202,6 +207,9 @@ def build(values: dict, solid=None) -> Scene:
         solid = columns.elastic_column(v, (cx, cy), z0, z1, g)
     else:
         solid = columns.rigid_column(v, polygon, z0, z1)
+    if v["cover_floor"] and not user_solid:
+        # the floor's particles under the column are inside it (FluidSolver.set_cover_provider)
+        fluid.set_cover_provider(columns.floor_cover(polygon, 0.0, solid))
     coupling = CouplerSettings.from_spacing(
         dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"],
         surface_ghosts=bool(v["surface_ghosts"]),

@@ -53,16 +53,22 @@ COEFFICIENTS = {"hollow-cylinder": (1.2, 2.0), "square": (1.6, 2.186), "diamond"
 
 _fluid = common.fluid_params(dp=0.015, t_end=0.75, field_interval=0.05, dim=3)
 _fluid = columns.replace_param(_fluid, "dim", choices=(3,), help="space dimension (3D only)")
-# t_end 0.75 s: 0.4 s (4.7 diameters) at constant speed. Later, at dp = 0.015 m, a particle
-# that follows the column's rear face near the floor expands without bound (measured: rho
-# 0.45 -> 0.25 rho0 within 0.001 s at 0.88 s, lambda 1.1; 0.78 s for the square): the
-# one-sided kernel sums at the contact surface pull it after the retreating face (the same
-# cause as the plate's disordered bottom layer, see coupling/surface_ghosts.py), and the
-# density guard stops the run there
+# t_end 0.75 s: 0.4 s (4.7 diameters) at constant speed. With walls that pull (wall_tension
+# = true), a particle that follows the column's rear face near the floor expanded without
+# bound at dp = 0.015 m (rho 0.45 -> 0.25 rho0 within 0.001 s at 0.88 s, lambda 1.1; 0.78 s
+# for the square) and the density guard stopped the run: the floor swept bare by the column
+# pulled it; with the default tension-free, covered floor every lambda 1.1 / 1.2 run of the
+# three sections completes 0.75 s
 _solid = columns.solid_params(
     section="hollow-cylinder", element_size=0.03,
     symmetry_help="half tank behind a symmetry plane on the centre line: auto (rigid "
     "column), on, off",
+    # the floor under the driven column is inside it, and the tank's walls do not pull: with
+    # tension the floor that the column sweeps loses its water, its continuity density falls
+    # (-0.3 MPa at C = 24 m/s, -2.2 MPa at 96 m/s under the cylinder) and pulls the water at
+    # the column's foot into the faces, so the force grew with the sound speed (dp 0.02 m:
+    # -31 N at C = 24 m/s, -83 N at 96 m/s; without: -21.5 / -24.6 N); see README
+    cover_floor=True, wall_tension=False,
 )  # fmt: skip
 PARAMS = _fluid + _solid + [
     Param("tank_length", 1.5, "m", "tank length (x)", low=0.1, high=100.0),
@@ -94,6 +100,10 @@ LEAVES_OUT = [
     "the column's deformation (prescribed rigid motion by default; --set solid=elastic)",
     "the half of the tank beyond the centre line (symmetry plane; --set symmetry=off)",
     "water in the hollow cylinder's bore (kept dry; only the outer faces are wetted)",
+    "the floor's boundary particles under the column (inside it: in no sum; "
+    "--set cover_floor=false keeps them)",
+    "tension at the tank's walls (their pressure is floored at 0, so a floor the column "
+    "sweeps bare does not pull the water; --set wall_tension=true)",
 ]
 
 
@@ -204,6 +214,9 @@ def build(values: dict, solid=None) -> Scene:
         solid = columns.elastic_column(v, (v["x_start"], yc), z0, z1, g, prescribed=vel)
     else:
         solid = columns.rigid_column(v, polygon, z0, z1, velocity=vel)
+    if v["cover_floor"] and not user_solid:
+        # the floor's particles under the column are inside it (FluidSolver.set_cover_provider)
+        fluid.set_cover_provider(columns.floor_cover(polygon, 0.0, solid))
     coupling = CouplerSettings.from_spacing(
         dp, policy=v["policy"], thickness=th, slsfac=v["slsfac"],
         surface_ghosts=bool(v["surface_ghosts"]),
