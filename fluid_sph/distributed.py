@@ -236,6 +236,12 @@ class DistributedFluid:
                 f"DistributedFluid.boundary_weight = {boundary_weight!r} is outside [0, 1]"
             )
         self.boundary_weight = float(boundary_weight)
+        if solver.cfg.wall_pressure != "continuity":
+            raise ValueError(
+                f"FluidConfig.wall_pressure = {solver.cfg.wall_pressure!r} is not supported "
+                "over MPI ranks yet (the halo's walls would lag one evaluation); allowed: "
+                "'continuity', or run on one rank"
+            )
         if solver.step_count or solver.time:
             raise ValueError("DistributedFluid needs a fresh solver (time 0, no step taken)")
         self.comm = comm

@@ -139,6 +139,19 @@ def build(x: np.ndarray, support: float, reach: int = 2):
     return grid, order, start, keys
 
 
+@njit(cache=True, inline="always")
+def cell_window(xs, i, origin, inv, counts, reach):
+    """The cells around position xs[i] (m) that hold its neighbours: (cy, cz, x0, x1), its
+    cell's y and z indices and the first and last x index of each contiguous row of
+    ``2 reach + 1`` cells (clamped to the grid; cz = 0 in 2D)."""
+    cx = min(max(int((xs[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
+    cy = min(max(int((xs[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
+    cz = 0
+    if xs.shape[1] == 3:
+        cz = min(max(int((xs[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
+    return cy, cz, max(cx - reach, 0), min(cx + reach, counts[0] - 1)
+
+
 @njit(cache=True, parallel=True)
 def count_neighbours(xs, cell_start, origin, cell, counts, reach, radius):
     """Number of neighbours within ``radius`` (excluding self) of every particle.
@@ -152,13 +165,7 @@ def count_neighbours(xs, cell_start, origin, cell, counts, reach, radius):
     out = np.zeros(n, dtype=np.int64)
     nz_reach = reach if dim == 3 else 0
     for i in prange(n):
-        cx = min(max(int((xs[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
-        cy = min(max(int((xs[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
-        cz = 0
-        if dim == 3:
-            cz = min(max(int((xs[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
-        x0 = max(cx - reach, 0)
-        x1 = min(cx + reach, counts[0] - 1)
+        cy, cz, x0, x1 = cell_window(xs, i, origin, inv, counts, reach)
         cnt = 0
         for dz in range(-nz_reach, nz_reach + 1):
             z = cz + dz
@@ -202,13 +209,7 @@ def _lists(xs, order, cell_start, origin, cell, counts, reach, radius):
     ptr = np.zeros(n + 1, dtype=np.int64)
     buf = []
     for i in range(n):
-        cx = min(max(int((xs[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
-        cy = min(max(int((xs[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
-        cz = 0
-        if dim == 3:
-            cz = min(max(int((xs[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
-        x0 = max(cx - reach, 0)
-        x1 = min(cx + reach, counts[0] - 1)
+        cy, cz, x0, x1 = cell_window(xs, i, origin, inv, counts, reach)
         cnt = 0
         for dz in range(-nz_reach, nz_reach + 1):
             z = cz + dz

@@ -72,6 +72,12 @@ class FluidConfig:
             particle then pushes but never pulls: water leaves a floor that a body sweeps
             it off, as the tension-free wall of DualSPHysics' dynamic boundaries, which
             floor the wall density at rho0); True: the walls' EOS pressure as it is.
+        wall_pressure: "continuity": a wall particle's pressure is the EOS of its own
+            density, which follows the continuity equation (dynamic boundaries, Crespo et
+            al. 2007, as the paper); "extrapolated": it is the Shepard average of the fluid
+            pressure around it plus the hydrostatic difference (Adami et al. 2012, without
+            the wall's acceleration; 0 with no fluid near), and its density follows from
+            the EOS (:func:`fluid_sph.boundaries.extrapolate_wall_pressure`).
         sort_interval: put the particles in cell order every this many rates evaluations
             (memory locality only; 0 = never; the rates find neighbours through a fresh
             cell list every evaluation either way).
@@ -98,6 +104,7 @@ class FluidConfig:
     threads: int | None = None
     sort_interval: int = 10
     wall_tension: bool = True
+    wall_pressure: str = "continuity"
 
     def __post_init__(self):
         check_range("dim", self.dim, (2, 3))
@@ -121,6 +128,7 @@ class FluidConfig:
         if not (0 < lo < 1 < hi):
             raise ValueError(f"density_range = {self.density_range} must satisfy 0 < lo < 1 < hi")
         check_range("reach", self.reach, (1, 2))
+        check_range("wall_pressure", self.wall_pressure, ("continuity", "extrapolated"))
         if not (isinstance(self.sort_interval, int | np.integer) and self.sort_interval >= 0):
             raise ValueError(
                 f"sort_interval = {self.sort_interval!r} is outside the allowed range: an "
@@ -326,6 +334,21 @@ class FluidSolver:
         neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
         order, start = neighbours.counting_sort(keys, grid.n_cells)
         val_src = order if idx is None else neighbours.take(idx, order)
+        if cfg.wall_pressure == "extrapolated":
+            if rho_t is s.rho:
+                rho_t, p_t = s.rho, s.p  # the local walls are written in place
+            boundaries.extrapolate_wall_pressure(
+                x, order, val_src, start, grid.origin, grid.cell, grid.counts, grid.reach,
+                kind_t, p_t, rho_t, s.e, n, cfg.support, cfg.h, self._kernel, cfg.gvec,
+                self._eos,
+            )  # fmt: skip
+            if not cfg.wall_tension:
+                walls = kind_t[:n] != FLUID
+                np.maximum(p_t[:n], 0.0, out=p_t[:n], where=walls)
+            if rho_t is not s.rho:
+                walls = s.kind != FLUID
+                s.rho[walls] = rho_t[:n][walls]
+                s.p[walls] = p_t[:n][walls]
         if ghosts is None:
             acc, drho, de = s.acc, s.drho, s.de  # written in place, at the particles' indices
         else:

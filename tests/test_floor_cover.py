@@ -157,3 +157,40 @@ def test_moving_column_force_does_not_grow_with_the_sound_speed(tmp_path):
         force[factor] = float(np.mean(h["fx_N"][h["t"] >= 0.35]))
     assert force[5] < -5.0  # the water resists the column
     assert abs(force[20] / force[5] - 1.0) < 0.25, force
+
+
+# ------------------------------------------------------------ extrapolated wall pressure
+
+
+def test_extrapolated_walls_carry_the_hydrostatic_pressure():
+    """wall_pressure='extrapolated' at rest: every wet wall particle of the floor and the
+    sides reads rho0 g (H - z_w), the hydrostatic pressure at its own depth (Adami et al.
+    2012, eq 27). Tolerance 1 % of rho0 g H: the fluid's densities differ from rho0 by
+    p / C^2 (1 % at the bed with C = 20 m/s); without the gravity term a floor particle
+    would be short by rho0 g (z_f - z_w) ~ rho0 g dp, 10 % of rho0 g H here."""
+    fluid = _tank(2, wall_pressure="extrapolated")
+    s = fluid.state
+    s.v[:] = 0.0
+    s.x[s.kind == 0] = setup.block(np.zeros(2), np.array([0.4, 0.2]), DP)  # the lattice
+    fluid.compute_rates()
+    H, rho0, g = 0.2, fluid.cfg.eos.rho0, 9.81
+    wall = np.flatnonzero(s.kind != 0)
+    # wet walls: a fluid particle within one support
+    fl = s.x[s.kind == 0]
+    d2 = ((s.x[wall, None, :] - fl[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+    wet = wall[d2 < fluid.cfg.support**2]
+    dry = wall[d2 >= fluid.cfg.support**2]
+    assert wet.size > 50 and dry.size > 0
+    expected = rho0 * g * (H - s.x[wet, 1])
+    np.testing.assert_allclose(s.p[wet], expected, rtol=0, atol=0.01 * rho0 * g * H)
+    assert np.all(s.p[dry] == 0.0)  # no fluid near: nothing to push
+
+
+def test_extrapolated_walls_are_refused_over_ranks():
+    from fluid_sph.distributed import DistributedFluid
+
+    class OneRank:
+        rank, size = 0, 2
+
+    with pytest.raises(ValueError, match="wall_pressure"):
+        DistributedFluid(_tank(2, wall_pressure="extrapolated"), OneRank())

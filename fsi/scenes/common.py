@@ -86,6 +86,14 @@ def fluid_params(
             low=0.0,
             high=1.0,
         ),  # fmt: skip
+        Param(
+            "wall_pressure",
+            "continuity",
+            "-",
+            "wall particles' pressure: continuity (their own density, as the paper) or "
+            "extrapolated from the fluid around them (Adami et al. 2012; one MPI rank only)",
+            choices=("continuity", "extrapolated"),
+        ),
         Param("rho0", 1000.0, "kg/m^3", "reference density", low=1.0, high=2e4),
         Param("gravity", 9.81, "m/s^2", "gravitational acceleration", low=0.0, high=100.0),
         Param(
@@ -187,6 +195,7 @@ def fluid_config(values: dict, eos: EOSParams, lo, hi, symmetry=(), wall_velocit
         symmetry=tuple(symmetry),
         wall_velocity=wall_velocity,
         wall_tension=values.get("wall_tension", True),
+        wall_pressure=values.get("wall_pressure", "continuity"),
     )
 
 

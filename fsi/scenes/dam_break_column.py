@@ -64,11 +64,12 @@ _solid = columns.solid_params(
     section="square", element_size=0.04,
     symmetry_help="half tank behind a symmetry plane y = column_y: auto (rigid centred "
     "column), on, off",
-    # both off by default here: at dp 0.02 m either one moves the filtered peak by more than
-    # the run-to-run spread of the spacing (cover: 28.6 -> 24.0 N; tension-free walls: 54 N,
-    # region-I RMS 3.8 -> 7.5 N), so the validated figures of the README keep the walls as
-    # they were; see README, "dam-break-column"
-    cover_floor=False, wall_tension=True,
+    # tension-free walls, as the moving column: with walls that pull, the peak moves away
+    # from the measured 33.1 N as dp shrinks (-13.7 % at 0.02 m, -22.8 % at 0.01 m); without,
+    # it comes down to it (+64 %, +37 %, +9.6 % at 0.0075 m), as the paper's runs do. The
+    # floor under the fixed column stays in (it is never swept bare; cover_floor=true moved
+    # the dp 0.02 m peak by 1 %); see README, "dam-break-column"
+    cover_floor=False, wall_tension=False,
 )  # fmt: skip
 _solid = columns.replace_param(_solid, "section", choices=("square",))
 
@@ -109,6 +110,8 @@ LEAVES_OUT = [
     "--set symmetry=off)",
     "the gate and its lifting (the water is released at t = 0)",
     "the load cell's dynamics (the force is low-pass filtered instead)",
+    "tension at the tank's walls (their pressure is floored at 0: with walls that pull, the "
+    "peak force moves away from the measurement as dp shrinks; --set wall_tension=true)",
 ]
 
 
