@@ -129,6 +129,8 @@ class FluidConfig:
             raise ValueError(f"density_range = {self.density_range} must satisfy 0 < lo < 1 < hi")
         check_range("reach", self.reach, (1, 2))
         check_range("wall_pressure", self.wall_pressure, ("continuity", "extrapolated"))
+        if not isinstance(self.wall_tension, bool | np.bool_):
+            raise ValueError(f"wall_tension = {self.wall_tension!r} must be True or False")
         if not (isinstance(self.sort_interval, int | np.integer) and self.sort_interval >= 0):
             raise ValueError(
                 f"sort_interval = {self.sort_interval!r} is outside the allowed range: an "
@@ -335,8 +337,8 @@ class FluidSolver:
         order, start = neighbours.counting_sort(keys, grid.n_cells)
         val_src = order if idx is None else neighbours.take(idx, order)
         if cfg.wall_pressure == "extrapolated":
-            if rho_t is s.rho:
-                rho_t, p_t = s.rho, s.p  # the local walls are written in place
+            # writes the local walls' rows of p_t, rho_t (the state's arrays themselves when
+            # there are no ghosts or halo; copied back below otherwise)
             boundaries.extrapolate_wall_pressure(
                 x, order, val_src, start, grid.origin, grid.cell, grid.counts, grid.reach,
                 kind_t, p_t, rho_t, s.e, n, cfg.support, cfg.h, self._kernel, cfg.gvec,

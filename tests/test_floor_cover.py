@@ -194,3 +194,9 @@ def test_extrapolated_walls_are_refused_over_ranks():
 
     with pytest.raises(ValueError, match="wall_pressure"):
         DistributedFluid(_tank(2, wall_pressure="extrapolated"), OneRank())
+
+
+@pytest.mark.parametrize("bad", [{"wall_tension": "no"}, {"wall_pressure": "adami"}])
+def test_bad_wall_settings_are_refused(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        FluidConfig(dim=2, dp=DP, **bad)
