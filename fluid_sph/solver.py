@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from . import boundaries, integrator, neighbours, rates
-from .eos import EOSParams, pressure_and_sound_speed, sound_speed_one
+from .eos import EOSParams, invert, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
 from .state import FLUID, ParticleState
 
@@ -286,6 +286,7 @@ class FluidSolver:
             # theirs, so the energy books do not jump)
             m_own = s.m.copy()
             m_own[covered] = 0.0
+            self._hold_at_rest(s, covered)
         ghosts = self._ghosts(s) if self._ghost_provider is not None else None
         if ghosts is not None:
             # the provider's images (walls, active: the kernel returns the force of the fluid
@@ -373,7 +374,7 @@ class FluidSolver:
             # work of the images on the fluid, booked with the surface's velocity
             self._ghost_power = -float(np.sum(fg * ghosts.surface_velocity))
         if covered is not None:
-            # a covered wall keeps the density it had when the solid reached it
+            # a covered wall stays at the EOS rest state (P = 0) until the solid uncovers it
             s.acc[covered] = 0.0
             s.drho[covered] = 0.0
             s.de[covered] = 0.0
@@ -425,15 +426,29 @@ class FluidSolver:
         and returns the indices (or an (N,) bool mask) of the wall particles that lie inside
         a solid, e.g. the floor's particles under a column standing in the tank or moving
         over it. They are inside the body, not under the water: they take part in no sum
-        (zero mass in the rates' copy; their own density, energy and mass stay) and their
-        density is frozen while covered, so a floor that a moving column uncovers again
-        starts from the density it had when the column reached it. Without this, the
+        (zero mass in the rates' copy; their mass and energy stay) and, while covered,
+        their density is held at the EOS rest state (P = 0 at their energy), so a floor
+        that a moving column uncovers again starts as a dry floor. Without the cover, the
         floor under a moving column loses its fluid neighbours, its continuity density
         falls (-0.3 MPa under the moving cylinder at C = 24 m/s, -2.2 MPa at 96 m/s) and its
-        tension pulls the water at the column's foot into the faces.
+        tension pulls the water at the column's foot into the faces. With the density
+        frozen instead (the first version), the floor that the column had pressed at its
+        leading face (up to 13-19 kPa under the front stagnation point) came out behind
+        the rear face still pressed, and pushed the water there onto the rear face.
         """
         self._cover_provider = provider
         self.covered_walls = 0
+
+    def _hold_at_rest(self, s, covered):
+        """Density of the covered walls at P = 0 (eq 14 inverted at their energy)."""
+        e = np.ascontiguousarray(s.e[covered])
+        rho = invert(np.zeros(covered.size), e, self.cfg.eos)
+        s.rho[covered] = rho
+        p = np.empty(covered.size)
+        c = np.empty(covered.size)
+        pressure_and_sound_speed(rho, e, self._eos, p, c)
+        s.p[covered] = p
+        s.c[covered] = c
 
     def _covered(self, s):
         sel = np.asarray(self._cover_provider(s.x, s.kind))

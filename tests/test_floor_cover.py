@@ -4,7 +4,8 @@ FluidConfig.wall_tension).
 The floor's boundary particles under a column are inside the solid: the cover provider
 leaves them out of every sum. A covered wall must act exactly as if it were not there
 (the sums are the same to round-off, 1e-12 of their scale: only the order of additions
-differs), and it must keep its density while covered. With ``wall_tension=False`` a wall
+differs), and while covered it is held at the EOS rest state (P = 0), so that it comes out
+from under a moving solid as a dry floor. With ``wall_tension=False`` a wall
 particle's pressure is floored at 0; a fluid particle's is not.
 """
 
@@ -72,11 +73,42 @@ def test_a_covered_wall_enters_no_sum(dim):
         f_c = _by_id(covered, field)[0][:nf]
         f_r = _by_id(removed, field)[0][:nf]
         np.testing.assert_allclose(f_c, f_r, rtol=0, atol=1e-12 * np.abs(f_r).max())
-    # the covered walls are frozen; the walls beside them are not
+    # the covered walls' density does not evolve; the walls beside them do
     drho_c = _by_id(covered, "drho")[0]
     under = (k_c != 0) & _under_patch(x_c)
     assert np.all(drho_c[under] == 0.0)
     assert np.any(drho_c[(k_c != 0) & ~under] != 0.0)
+
+
+def test_a_wall_uncovered_again_starts_at_rest():
+    """A wall pressed when the solid reached it comes out from under it at P = 0.
+
+    With its density frozen instead, the floor that a moving column had pressed at its
+    leading face came out behind the rear face still pressed and pushed the water there
+    onto the column (tolerance: Newton's 1e-13 rho0 in the EOS inversion, 4e-8 Pa here).
+    """
+    fluid = _tank(2, wall_tension=False)
+    s = fluid.state
+    rho0 = fluid.cfg.eos.rho0
+    s.rho[(s.kind != 0) & _under_patch(s.x)] = 1.02 * rho0  # pressed by the leading face
+    fluid.update_eos()
+    assert s.p[(s.kind != 0) & _under_patch(s.x)].min() > 100.0
+    on = {"cover": True}
+
+    def provider(x, kind):
+        return (kind != 0) & _under_patch(x) if on["cover"] else np.zeros(0, np.int64)
+
+    fluid.set_cover_provider(provider)
+    fluid.compute_rates()
+    under = (s.kind != 0) & _under_patch(s.x)
+    np.testing.assert_allclose(s.p[under], 0.0, atol=1e-6)
+    np.testing.assert_allclose(s.rho[under], rho0, rtol=1e-12)
+    on["cover"] = False  # the solid has passed
+    fluid.compute_rates()
+    under = (s.kind != 0) & _under_patch(s.x)
+    assert fluid.covered_walls == 0
+    np.testing.assert_allclose(s.p[under], 0.0, atol=1e-6)
+    assert np.any(s.drho[under] != 0.0)  # back in the sums, from rest
 
 
 def test_cover_provider_may_not_cover_fluid():
