@@ -159,6 +159,51 @@ def test_surface_elevation_on_a_known_free_surface():
     assert math.isnan(columns.surface_elevation(x, kind, (5.0, 5.0), 1.5 * dp, dp, h))
 
 
+@pytest.mark.parametrize("section", ["hollow-cylinder", "square", "diamond"])
+def test_waterline_points_ring_the_outline(section):
+    """Equally spaced in arc length, offset out from every face, first ahead, n/2 behind."""
+    v = dict(section=section, column_size=0.12, inner_diameter=0.06, n_around=12,
+             element_size=0.03)  # fmt: skip
+    poly = columns.outline(v, (0.3, 0.15))
+    pts = columns.waterline_points(poly, 0.015, 24)
+    np.testing.assert_allclose(columns.outside_distance(pts, poly), 0.015, atol=1e-12)
+    # point 0 leads on the centre line (up to the offset along a vertex's edge normal)
+    assert pts[0, 0] > poly[:, 0].max() and abs(pts[0, 1] - 0.15) < 0.012
+    assert pts[12, 0] < poly[:, 0].min() and abs(pts[12, 1] - 0.15) < 0.012
+    # counter-clockwise: point 6 on the +y side
+    assert pts[6, 1] > poly[:, 1].max()
+
+
+def test_waterline_round_a_column_on_a_known_tilted_surface():
+    """Water whose surface rises linearly along x: each point reads the surface above it,
+    the mean round a symmetric ring reads the level at the centre, a dry side reads -h.
+
+    Tolerance: the top particle of a lattice column lies within dp/2 of the surface, and
+    the highest particle within the search radius r = 1.5 dp of a point stands at most
+    slope * r higher (dp/2 + 1.5 dp * slope)."""
+    dp, h, slope, xc, yc = 0.01, 0.1, 0.25, 0.3, 0.3
+    v = dict(section="square", column_size=0.12, inner_diameter=0.06, n_around=12,
+             element_size=0.03)  # fmt: skip
+    poly = columns.outline(v, (xc, yc))
+    ax = (np.arange(60) + 0.5) * dp
+    X, Y, Z = np.meshgrid(ax, ax, (np.arange(25) + 0.5) * dp, indexing="ij")
+    x = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    surface = h + slope * (x[:, 0] - xc)
+    x = x[(x[:, 2] < surface) & (columns.outside_distance(x[:, :2], poly) > 0.5 * dp)]
+    kind = np.zeros(x.shape[0], dtype=np.int8)
+    pts = columns.waterline_points(poly, dp, 32)
+    eta = columns.surface_elevation_around(x, kind, pts, 1.5 * dp, dp, h)
+    tol = 0.5 * dp + 1.5 * dp * slope
+    np.testing.assert_allclose(eta, slope * (pts[:, 0] - xc), atol=tol)
+    assert abs(eta.mean()) < tol
+    # the same ring with the water only ahead of the column: the back is dry (-h)
+    ahead = x[:, 0] > xc
+    eta2 = columns.surface_elevation_around(x[ahead], kind[ahead], pts, 1.5 * dp, dp, h)
+    behind = pts[:, 0] < xc - 0.06
+    assert np.all(eta2[behind] == -h)
+    np.testing.assert_allclose(eta2[pts[:, 0] > xc + 0.03], eta[pts[:, 0] > xc + 0.03])
+
+
 @pytest.mark.parametrize(
     "section, D, A", [("hollow-cylinder", 0.12, math.pi * 0.0036), ("square", 0.12, 0.0144),
                       ("diamond", 0.12 * math.sqrt(2), 0.0144)],
@@ -301,10 +346,16 @@ def test_moving_column_short_run(tmp_path):
     # piles up at the leading face
     assert np.mean(h["fx_N"][-20:]) < 0.0
     assert np.nanmax(h["eta_m"]) > 0.0
+    # at rest before the push the waterline round the column is the still level (the front
+    # gauge's reading there, the lattice's top within dp/2), and the column's own push
+    # raises the front above the mean and the mean above the rear
+    assert abs(h["eta_around_m"][0] - h["eta_m"][0]) < 0.5 * COARSE["dp"]
+    assert h["eta_m"][-1] > h["eta_around_m"][-1] > h["eta_rear_m"][-1]
     for name in ("forces.png", "eta.png", "summary.json"):
         assert (tmp_path / name).exists()
     r = res.results
     assert "morison_with_eta_mean_N" in r and r["morison_with_eta_mean_N"] < 0.0
+    assert r["morison_with_eta_around_mean_N"] < 0.0
 
 
 @pytest.mark.parametrize("column_x", [0.955, 0.962, 0.97])

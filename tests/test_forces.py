@@ -90,7 +90,9 @@ def test_morison_against_hand_values():
     """
     A = math.pi * 0.12**2 / 4
     kw = dict(depth=0.1, width=0.12, area=A, c_d=1.2, c_m=2.0)
-    f = forces.morison_force([1.4, 1.4, 0.0, -1.0], [0.0, 0.0, 10.0, 0.0], [0.0, 0.05, 0.0, 0.0], **kw)
+    f = forces.morison_force(
+        [1.4, 1.4, 0.0, -1.0], [0.0, 0.0, 10.0, 0.0], [0.0, 0.05, 0.0, 0.0], **kw
+    )
     assert f[0] == pytest.approx(-14.112, rel=1e-12)
     assert f[1] == pytest.approx(-21.168, rel=1e-12)
     assert f[2] == pytest.approx(-11.30973, rel=1e-6)

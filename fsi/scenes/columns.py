@@ -329,6 +329,57 @@ def shepard_velocity(fluid, point: np.ndarray) -> np.ndarray:
     return sums[:-1] / sums[-1]
 
 
+def _fluid_in_box(x, kind, lo, hi) -> np.ndarray:
+    """Indices of the fluid particles whose (x, y) lie inside the box [lo, hi] (2,) m."""
+    c0, c1 = x[:, 0], x[:, 1]
+    return np.flatnonzero((c0 > lo[0]) & (c0 < hi[0]) & (c1 > lo[1]) & (c1 < hi[1]) & (kind == 0))
+
+
+def waterline_points(polygon: np.ndarray, offset: float, n: int) -> np.ndarray:
+    """``n`` points (n, 2) m equally spaced in arc length round a convex CCW outline
+    ``polygon`` (k, 2), each pushed ``offset`` m out along its edge's outward normal,
+    counter-clockwise from the point where the ray from the outline's centroid along +x
+    leaves it (the leading face's centre line, for a column moving along +x)."""
+    a = np.asarray(polygon, dtype=np.float64)
+    b = np.roll(a, -1, axis=0)
+    seg = b - a
+    length = np.linalg.norm(seg, axis=1)
+    normal = np.stack([seg[:, 1], -seg[:, 0]], axis=1) / length[:, None]
+    cy = a[:, 1].mean()
+    cum = np.concatenate([[0.0], np.cumsum(length)])
+    # the edge that the ray y = cy, x > centroid crosses (a CCW outline crosses it upwards)
+    up = (a[:, 1] <= cy) & (b[:, 1] > cy)
+    k0 = int(np.flatnonzero(up)[0])
+    s0 = cum[k0] + length[k0] * (cy - a[k0, 1]) / (b[k0, 1] - a[k0, 1])
+    s = (s0 + cum[-1] * np.arange(n) / n) % cum[-1]
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, a.shape[0] - 1)
+    frac = (s - cum[k]) / length[k]
+    return a[k] + frac[:, None] * seg[k] + offset * normal[k]
+
+
+def surface_elevation_around(
+    x, kind, points_xy, radius: float, dp: float, depth: float, maximum=float
+) -> np.ndarray:
+    """Free-surface elevation (m) above the still depth at several horizontal points.
+
+    :func:`surface_elevation` at each of ``points_xy`` (n, 2), in one pass over the fluid
+    particles near them; -depth (a dry face: wetted height 0) where no fluid particle is
+    within ``radius``. ``maximum`` as there (applied per point).
+
+    Returns:
+        (n,) eta, m.
+    """
+    pts = np.asarray(points_xy, dtype=np.float64)
+    near = _fluid_in_box(x, kind, pts.min(axis=0) - radius, pts.max(axis=0) + radius)
+    top = np.full(pts.shape[0], -math.inf)
+    if near.size:
+        d = x[near, :2][:, None, :] - pts[None, :, :]
+        inside = np.einsum("cnd,cnd->cn", d, d) < radius * radius
+        top = np.where(inside, x[near, 2][:, None], -math.inf).max(axis=0)
+    top = np.array([maximum(float(t)) for t in top])
+    return np.where(np.isfinite(top), top + 0.5 * dp - depth, -depth)
+
+
 def surface_elevation(
     x, kind, point_xy, radius: float, dp: float, depth: float, maximum=float
 ) -> float:
@@ -344,10 +395,11 @@ def surface_elevation(
         maximum: combines the highest particle over MPI ranks (``common.partial``'s third
             item) when x holds one rank's particles.
     """
-    fl = kind == 0
-    d = x[fl, :2] - np.asarray(point_xy, dtype=float)
-    sel = np.einsum("ij,ij->i", d, d) < radius * radius
-    top = maximum(float(x[fl][sel, 2].max()) if sel.any() else -math.inf)
+    p = np.asarray(point_xy, dtype=float)
+    near = _fluid_in_box(x, kind, p - radius, p + radius)
+    d = x[near, :2] - p
+    sel = near[np.einsum("ij,ij->i", d, d) < radius * radius]
+    top = maximum(float(x[sel, 2].max()) if sel.size else -math.inf)
     if top == -math.inf:
         return math.nan
     return float(top + 0.5 * dp - depth)

@@ -23,12 +23,17 @@ Gauges (history.csv), every step:
     eta_m: free-surface elevation at the column's leading face (half a spacing above the
         highest fluid particle within 1.5 dp of the point one contact thickness plus dp/2
         ahead of the face, on the centre line), minus the still depth.
+    eta_around_m: the mean of the same elevation at points about dp apart round the
+        column's outline, one contact thickness plus dp/2 out (-h where a face is dry):
+        the mean wetted height of the section, minus h.
+    eta_rear_m: the same at the trailing face's centre line.
     u_column_m_s, a_column_m_s2: the prescribed velocity and acceleration (analytic).
     x_column_m: the column's centre x.
 
 Reference: the Morison force of eq 39 for still water with the column's motion,
 ``F = -(h + eta) [1/2 rho C_D D u_s|u_s| + rho A (C_M - 1) du_s/dt]`` (fsi.forces.
-morison_force), with the framework's own eta history and with eta = 0. D is the width normal
+morison_force), with the framework's own eta history and with eta = 0 (and, as a second
+reference, with the waterline's mean round the column, eta_around_m). D is the width normal
 to x (the cylinder's D, the square's side, the diamond's diagonal size sqrt 2), A the area
 inside the outer outline (pi D^2/4, size^2 for the square and the diamond). C_D and C_M from
 Tables 8-9 by section (cylinder 1.2 / 2.0, square 1.6 / 2.186, diamond 1.5 / 2.194) unless set.
@@ -234,6 +239,19 @@ def build(values: dict, solid=None) -> Scene:
         res = getattr(pr, "contact", None)
         return [scale * float(f[0]), res.n_contacts if res is not None else 0]
 
+    # the waterline round the column: n points (even, about dp apart) one contact thickness
+    # plus dp/2 out from the faces; point 0 leads, point n/2 trails; in the half tank only
+    # 0..n/2 hold water, and the mean counts 0 and n/2 once and the rest twice
+    perimeter = float(np.sum(np.linalg.norm(polygon - np.roll(polygon, -1, axis=0), axis=1)))
+    n_line = 2 * max(8, int(round(0.5 * perimeter / dp)))
+    line0 = columns.waterline_points(polygon, th + 0.5 * dp, n_line)
+    line_w = np.full(n_line, 1.0 / n_line)
+    if half:
+        line0 = line0[: n_line // 2 + 1]
+        line_w = np.full(line0.shape[0], 2.0 / n_line)
+        line_w[[0, -1]] = 1.0 / n_line
+        line0[:, 1] = np.maximum(line0[:, 1], yc + 0.5 * dp)  # the water is at y > yc
+
     def motion(pr):
         u, a, x = velocity_profile(pr.t, rest, ramp_end, speed)
         lead = v["x_start"] + float(x) + half_x
@@ -242,11 +260,19 @@ def build(values: dict, solid=None) -> Scene:
             s.x, s.kind, (lead + th + 0.5 * dp, yc + (0.5 * dp if half else 0.0)),
             1.5 * dp, dp, h, maximum=top_of,
         )  # fmt: skip
-        return [eta, float(u), float(a), v["x_start"] + float(x)]
+        line = line0 + np.array([float(x), 0.0])
+        around = columns.surface_elevation_around(
+            s.x, s.kind, line, 1.5 * dp, dp, h, maximum=top_of
+        )
+        return [eta, float(np.dot(line_w, around)), float(around[n_line // 2]), float(u), float(a),
+                v["x_start"] + float(x)]  # fmt: skip
 
     gauges = [
         Gauge(["fx_N", "contacts"], force),
-        Gauge(["eta_m", "u_column_m_s", "a_column_m_s2", "x_column_m"], motion),
+        Gauge(
+            ["eta_m", "eta_around_m", "eta_rear_m", "u_column_m_s", "a_column_m_s2", "x_column_m"],
+            motion,
+        ),  # fmt: skip
     ]
 
     def results(hist, scene):
@@ -294,10 +320,11 @@ def build(values: dict, solid=None) -> Scene:
     )
 
 
-def _morison(hist, v, c_d, c_m, width, area):
+def _morison(hist, v, c_d, c_m, width, area, column="eta_m"):
+    """Eq 39 with the eta history ``column`` (smoothed) and with eta = 0, N."""
     t = hist["t"]
     u, a, _ = velocity_profile(t, v["rest_time"], v["ramp_end"], v["top_speed"])
-    eta = np.nan_to_num(hist["eta_m"])
+    eta = np.nan_to_num(hist[column]) if column in hist else np.zeros_like(t)
     if v["eta_smoothing"] > 0 and t.size > 4:
         eta = forces.lowpass(t, eta, 1.0 / v["eta_smoothing"], "moving-average")
     kw = dict(depth=v["water_depth"], width=width, area=area, c_d=c_d, c_m=c_m, rho=v["rho0"])
@@ -318,6 +345,19 @@ def analyse(hist: dict, v: dict, c_d, c_m, width, area) -> dict:
     if phase.sum() >= 2:
         f_mean = float(np.mean(fx[phase]))
         me, m0 = float(np.mean(m_eta[phase])), float(np.mean(m_0[phase]))
+        if "eta_around_m" in hist:
+            # the same with the waterline's mean round the column (the wetted height of the
+            # whole section, not of its leading face): a second reference, not the goal's
+            m_ar = _morison(hist, v, c_d, c_m, width, area, "eta_around_m")[0]
+            ma = float(np.mean(m_ar[phase]))
+            out.update(
+                morison_with_eta_around_mean_N=ma,
+                force_vs_morison_eta_around_relative_error=f_mean / ma - 1.0
+                if ma != 0 else math.nan,
+                eta_around_mean_m=float(np.mean(np.nan_to_num(hist["eta_around_m"])[phase])),
+                eta_front_mean_m=float(np.mean(np.nan_to_num(hist["eta_m"])[phase])),
+                eta_rear_mean_m=float(np.mean(np.nan_to_num(hist["eta_rear_m"])[phase])),
+            )  # fmt: skip
         out.update(
             force_mean_N=f_mean,
             morison_with_eta_mean_N=me,
@@ -353,6 +393,9 @@ def plot_forces(hist, res, v, c_d, c_m, width, area, out_dir) -> list:
     ax.plot(t, -ff, color="C0", lw=1.5, label=f"SPH, Butterworth {v['force_cutoff_hz']:g} Hz")
     ax.plot(t, -m_eta, "C3-", lw=1.2, label="Morison eq 39 with eta")
     ax.plot(t, -m_0, "C3--", lw=1.0, label="Morison eq 39, eta = 0")
+    if "eta_around_m" in hist:
+        m_ar = _morison(hist, v, c_d, c_m, width, area, "eta_around_m")[0]
+        ax.plot(t, -m_ar, "C2-.", lw=1.0, label="Morison eq 39, eta averaged round the column")
     ax.axvline(v["ramp_end"], color="k", lw=0.5, ls=":")
     top = 1.6 * max(np.max(np.abs(ff)), np.max(np.abs(m_eta)), 1e-9)
     ax.set_ylim(-0.4 * top, top)  # the raw force's particle-scale spikes run off the axis
@@ -370,9 +413,13 @@ def plot_forces(hist, res, v, c_d, c_m, width, area, out_dir) -> list:
     fig.savefig(p1, dpi=120)
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    ax.plot(t, hist["eta_m"], "C0", lw=1)
+    ax.plot(t, hist["eta_m"], "C0", lw=1, label="leading face (centre line)")
+    if "eta_around_m" in hist:
+        ax.plot(t, hist["eta_around_m"], "C2", lw=1, label="mean round the column")
+        ax.plot(t, hist["eta_rear_m"], "C1", lw=1, label="trailing face (centre line)")
+        ax.legend(fontsize=8, loc="upper left")
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("eta at the leading face (m)")
+    ax.set_ylabel("eta (m)")
     ax.set_title(
         f"free-surface elevation at the column (peak at {res.get('eta_peak_time_s', math.nan):.3f} s)"
     )
