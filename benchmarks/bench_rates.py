@@ -29,7 +29,9 @@ run, so that machines of different speed compare): the full step over the rates 
 (goal >= 0.85), the rates over the plain gather loop (``--baseline``; goal >= 4 in 3D), and
 the split of the step (search: order, EOS and cell list; rates; advance: leap-frog and
 guards; dt: the stable step). ``--sort-ab`` times the step with the particles put in cell
-order every evaluation, every 10 (the default) and never.
+order every evaluation, every 10 (the default) and never; ``--chunks-ab`` the counting
+sort serial against one chunk per thread (``neighbours.counting_sort_chunked``), alone and
+in the whole step.
 
 ``--real-run`` runs the 3D dam break of ``fsi run dam-break --dim 3 --dp 0.012`` (144,447
 particles) for 0.02 s through the runner, compiled beforehand, and prints its time per step
@@ -47,7 +49,7 @@ Usage::
 
     python benchmarks/bench_rates.py [--n 54] [--n2d 400] [--threads T] [--repeat 5]
                                      [--baseline] [--cold] [--skip-2d] [--skip-step]
-                                     [--sort-ab] [--curve [--sizes 20000,...] [--png F]]
+                                     [--sort-ab] [--chunks-ab] [--curve [--sizes 20000,...] [--png F]]
                                      [--coupled]
 """
 
@@ -79,6 +81,9 @@ def _parse(argv):
     ap.add_argument("--skip-2d", action="store_true", help="only the 3D block")
     ap.add_argument("--skip-step", action="store_true", help="no FluidSolver.step() timing")
     ap.add_argument("--sort-ab", action="store_true", help="step with sort_interval 1, 10, 0")
+    ap.add_argument(
+        "--chunks-ab", action="store_true", help="counting sort serial vs one chunk per thread"
+    )
     ap.add_argument("--curve", action="store_true", help="3D step time per particle vs N")
     ap.add_argument(
         "--sizes", default="20000,50000,100000,200000,500000,1000000",
@@ -333,6 +338,24 @@ def bench(n: int, dim: int, a, threads: int) -> None:
                     f"  sort every {every or 'never'}: {t_ab * 1e3:.1f} ms/step "
                     f"({npart / t_ab / threads:.4g} particle updates/s/core)"
                 )
+        if a.chunks_ab:
+            # the counting sort alone (the block's keys), serial against one chunk per thread,
+            # then the whole step with each
+            keys = np.empty(state.n, dtype=np.int64)
+            neighbours.cell_index(state.x, grid.origin, grid.cell, grid.counts, keys)
+            for chunks in (1, threads):
+                neighbours.counting_sort_chunked(keys, grid.n_cells, chunks)
+                t_c, _, _ = timed(
+                    lambda c=chunks: neighbours.counting_sort_chunked(keys, grid.n_cells, c),
+                    max(a.repeat, 20),
+                )
+                print(f"  counting sort, {chunks} chunk(s): {t_c * 1e3:.3f} ms")
+            keep = neighbours.PARALLEL_SORT_MIN
+            for label, least in (("serial", 1 << 62), ("chunked", keep)):
+                neighbours.PARALLEL_SORT_MIN = least
+                t_ab, _ = step_timing(solver, max(a.repeat, 10))
+                print(f"  step with the {label} counting sort: {t_ab * 1e3:.2f} ms/step")
+            neighbours.PARALLEL_SORT_MIN = keep
     if a.baseline:
         print(
             f"{dim}D ratio rates / plain gather loop: {med_p / med:.2f}"

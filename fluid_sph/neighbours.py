@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -86,22 +87,51 @@ def cell_index(x, origin, cell, counts, out):
         out[i] = ix + counts[0] * (iy + counts[1] * iz)
 
 
-@njit(cache=True)
-def counting_sort(keys, n_cells):
-    """Stable counting sort: returns (order (N,), cell_start (n_cells + 1,))."""
+@njit(cache=True, parallel=True)
+def counting_sort_chunked(keys, n_cells, n_chunks):
+    """Stable counting sort over ``n_chunks`` contiguous chunks of the keys in parallel:
+    returns (order (N,), cell_start (n_cells + 1,)), the same arrays for any n_chunks >= 1.
+
+    Each chunk counts its keys per cell; one serial pass over the cells turns the counts
+    into each chunk's first slot in every cell (cell by cell, chunk by chunk, so the
+    order within a cell stays the particles' own); each chunk then scatters its indices.
+    """
     n = keys.shape[0]
-    start = np.zeros(n_cells + 1, dtype=np.int64)
-    for i in range(n):
-        start[keys[i] + 1] += 1
+    n_chunks = max(1, min(n_chunks, n))
+    size = (n + n_chunks - 1) // n_chunks
+    slot = np.zeros((n_chunks, n_cells), dtype=np.int64)
+    for t in prange(n_chunks):
+        for i in range(t * size, min(n, (t + 1) * size)):
+            slot[t, keys[i]] += 1
+    start = np.empty(n_cells + 1, dtype=np.int64)
+    total = 0
     for c in range(n_cells):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
+        start[c] = total
+        for t in range(n_chunks):
+            k = slot[t, c]
+            slot[t, c] = total
+            total += k
+    start[n_cells] = total
     order = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        k = keys[i]
-        order[fill[k]] = i
-        fill[k] += 1
+    for t in prange(n_chunks):
+        for i in range(t * size, min(n, (t + 1) * size)):
+            k = keys[i]
+            order[slot[t, k]] = i
+            slot[t, k] += 1
     return order, start
+
+
+PARALLEL_SORT_MIN = 20_000
+
+
+def counting_sort(keys, n_cells):
+    """Stable counting sort: returns (order (N,), cell_start (n_cells + 1,)).
+
+    One chunk per Numba thread from ``PARALLEL_SORT_MIN`` keys on, one chunk (a serial
+    sort) below, where the threads' start-up costs more than the sort.
+    """
+    chunks = numba.get_num_threads() if keys.shape[0] >= PARALLEL_SORT_MIN else 1
+    return counting_sort_chunked(keys, n_cells, chunks)
 
 
 @njit(cache=True, parallel=True)

@@ -125,3 +125,17 @@ def test_identical_points_and_single_point():
     assert list(got[0]) == [1, 2] and len(got[3]) == 0
     one = nb.neighbour_lists(np.array([[0.3, 0.4]]), 0.1)
     assert len(one) == 1 and len(one[0]) == 0
+
+
+@pytest.mark.parametrize("n_chunks", [1, 2, 3, 7, 6000])
+def test_chunked_counting_sort_equals_the_serial_one(n_chunks):
+    """The parallel sort's chunks change nothing: the same stable order and cell starts
+    as numpy's stable argsort, bit for bit, for any number of chunks (more chunks than
+    keys included)."""
+    rng = np.random.default_rng(3)
+    n_cells = 211
+    keys = rng.integers(0, n_cells, 5003).astype(np.int64)
+    keys[keys == 17] = 18  # an empty cell
+    order, start = nb.counting_sort_chunked(keys, n_cells, n_chunks)
+    np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
+    np.testing.assert_array_equal(start, np.r_[0, np.cumsum(np.bincount(keys, minlength=n_cells))])
