@@ -58,8 +58,8 @@ def solid_params(
               "the paper"),
         Param("cover_floor", cover_floor, "-",
               "leave the floor's boundary particles under the column's footprint out of the "
-              "fluid's sums (they lie inside the solid; fluid_sph FluidSolver.set_cover_"
-              "provider); false: they stay, and under a moving column their density falls "
+              "fluid's sums (they lie inside the solid; held at P = 0 while covered; fluid_sph "
+              "FluidSolver.set_cover_provider); false: they stay, and under a moving column their density falls "
               "and pulls the water at its foot into the faces"),
         Param("wall_tension", wall_tension, "-",
               "the tank's boundary particles may pull the water (their EOS pressure as it "
