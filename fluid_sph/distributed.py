@@ -434,11 +434,17 @@ class DistributedFluid:
         self.comm.Allreduce(a, out, op=MPI.SUM)
         return out
 
-    def allreduce_max(self, value: float) -> float:
-        """The largest of a number over the ranks (collective)."""
+    def allreduce_max(self, value):
+        """The largest of a number over the ranks, or element by element of an array in one
+        Allreduce (collective): a float, or an array of value's shape."""
         from mpi4py import MPI
 
-        return float(self.comm.allreduce(float(value), op=MPI.MAX))
+        if np.ndim(value) == 0:
+            return float(self.comm.allreduce(float(value), op=MPI.MAX))
+        a = np.ascontiguousarray(value, dtype=np.float64)
+        out = np.empty_like(a)
+        self.comm.Allreduce(a, out, op=MPI.MAX)
+        return out
 
     # -- checkpoint --------------------------------------------------------------------
     #: the local solver's running sums: each rank's share, kept per rank in a checkpoint

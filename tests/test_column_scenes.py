@@ -456,3 +456,43 @@ def test_moving_column_water_keeps_off_the_walls_at_any_spacing(dp):
     assert d >= dp * (1 - 1e-6)
     sc.fluid.step()  # finite
     assert np.all(np.isfinite(sc.fluid.state.x))
+
+
+def test_moving_column_gauges_on_two_ranks_match_serial(tmp_path):
+    """The fluid divided over two ranks (the default under mpiexec): the waterline gauges
+    (front, round the column, rear) combine the ranks' highest particles in one reduction,
+    and the contact force sums the ranks' shares; both match one rank step by step.
+
+    Tolerance 1e-9 of each history's largest value, as the elastic column's two-rank test:
+    the runs differ only in the order of the sums across ranks (round-off ~1e-16 per step,
+    grown over ~360 steps); measured 1e-12 (eta) and 4e-12 (fx). The column stands where
+    the ranks' slabs meet; without the reduction each rank reads only its own particles
+    and eta_around_m differs by 0.07 m.
+    """
+    import subprocess
+    import sys
+
+    from _mpi import ROOT, mpiexec
+
+    # the column in the middle of the tank, where the cut between the ranks' slabs runs
+    opts = dict(dp=0.025, t_end=0.06, rest_time=0.0, ramp_end=0.05, x_start=0.75,
+                snapshot_times="none", field_interval=0.0)  # fmt: skip
+    args = ["run", "moving-column", "--no-progress"]
+    for k, v in opts.items():
+        args += ["--set", f"{k}={v}"]
+    r = subprocess.run(
+        [mpiexec(), "-n", "2", sys.executable, "-m", "fsi", *args, "--out", str(tmp_path / "two")],
+        cwd=ROOT, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    one = fsi.run("moving-column", out=tmp_path / "one", progress=False, **opts)
+    assert one.ok
+    two = json.loads((tmp_path / "two" / "summary.json").read_text())
+    assert two["mpi_ranks"] == 2 and two["fluid_over_ranks"] == "distributed"
+    h1 = np.genfromtxt(tmp_path / "one" / "history.csv", delimiter=",", names=True)
+    h2 = np.genfromtxt(tmp_path / "two" / "history.csv", delimiter=",", names=True)
+    assert h1.size == h2.size
+    for k in ("eta_m", "eta_around_m", "eta_rear_m", "fx_N"):
+        scale = np.abs(h1[k]).max()
+        assert scale > 0.0
+        np.testing.assert_allclose(h2[k], h1[k], rtol=0, atol=1e-9 * scale, err_msg=k)

@@ -58,9 +58,10 @@ def solid_params(
               "the paper"),
         Param("cover_floor", cover_floor, "-",
               "leave the floor's boundary particles under the column's footprint out of the "
-              "fluid's sums (they lie inside the solid; held at P = 0 while covered; fluid_sph "
-              "FluidSolver.set_cover_provider); false: they stay, and under a moving column their density falls "
-              "and pulls the water at its foot into the faces"),
+              "fluid's sums (they lie inside the solid; held at P = 0 while covered; "
+              "fluid_sph FluidSolver.set_cover_provider); false: they stay, and under a "
+              "moving column their density falls and pulls the water at its foot into the "
+              "faces"),
         Param("wall_tension", wall_tension, "-",
               "the tank's boundary particles may pull the water (their EOS pressure as it "
               "is); false: their pressure is floored at 0 (FluidConfig.wall_tension)"),
@@ -329,10 +330,23 @@ def shepard_velocity(fluid, point: np.ndarray) -> np.ndarray:
     return sums[:-1] / sums[-1]
 
 
-def _fluid_in_box(x, kind, lo, hi) -> np.ndarray:
-    """Indices of the fluid particles whose (x, y) lie inside the box [lo, hi] (2,) m."""
+def _highest_fluid(x, kind, points_xy, radius: float, maximum) -> np.ndarray:
+    """(n,) height (m) of the highest fluid particle within horizontal distance ``radius``
+    of each of ``points_xy`` (n, 2) m, -inf where there is none; one pass over the fluid
+    particles in the points' bounding box, combined over MPI ranks by ``maximum`` (an
+    element-wise max of the array; None: this process holds every particle)."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    lo, hi = pts.min(axis=0) - radius, pts.max(axis=0) + radius
     c0, c1 = x[:, 0], x[:, 1]
-    return np.flatnonzero((c0 > lo[0]) & (c0 < hi[0]) & (c1 > lo[1]) & (c1 < hi[1]) & (kind == 0))
+    near = np.flatnonzero((c0 > lo[0]) & (c0 < hi[0]) & (c1 > lo[1]) & (c1 < hi[1]) & (kind == 0))
+    top = np.full(pts.shape[0], -math.inf)
+    if near.size:
+        d = x[near, :2][:, None, :] - pts[None, :, :]
+        inside = np.einsum("cnd,cnd->cn", d, d) < radius * radius
+        top = np.where(inside, x[near, 2][:, None], -math.inf).max(axis=0)
+    if maximum is not None:
+        top = np.asarray(maximum(top), dtype=np.float64)
+    return top
 
 
 def waterline_points(polygon: np.ndarray, offset: float, n: int) -> np.ndarray:
@@ -358,30 +372,23 @@ def waterline_points(polygon: np.ndarray, offset: float, n: int) -> np.ndarray:
 
 
 def surface_elevation_around(
-    x, kind, points_xy, radius: float, dp: float, depth: float, maximum=float
+    x, kind, points_xy, radius: float, dp: float, depth: float, maximum=None
 ) -> np.ndarray:
     """Free-surface elevation (m) above the still depth at several horizontal points.
 
     :func:`surface_elevation` at each of ``points_xy`` (n, 2), in one pass over the fluid
-    particles near them; -depth (a dry face: wetted height 0) where no fluid particle is
-    within ``radius``. ``maximum`` as there (applied per point).
+    particles near them and one reduction over the ranks; -depth (a dry face: wetted
+    height 0) where no fluid particle is within ``radius``.
 
     Returns:
         (n,) eta, m.
     """
-    pts = np.asarray(points_xy, dtype=np.float64)
-    near = _fluid_in_box(x, kind, pts.min(axis=0) - radius, pts.max(axis=0) + radius)
-    top = np.full(pts.shape[0], -math.inf)
-    if near.size:
-        d = x[near, :2][:, None, :] - pts[None, :, :]
-        inside = np.einsum("cnd,cnd->cn", d, d) < radius * radius
-        top = np.where(inside, x[near, 2][:, None], -math.inf).max(axis=0)
-    top = np.array([maximum(float(t)) for t in top])
+    top = _highest_fluid(x, kind, points_xy, radius, maximum)
     return np.where(np.isfinite(top), top + 0.5 * dp - depth, -depth)
 
 
 def surface_elevation(
-    x, kind, point_xy, radius: float, dp: float, depth: float, maximum=float
+    x, kind, point_xy, radius: float, dp: float, depth: float, maximum=None
 ) -> float:
     """Free-surface elevation eta (m) above the still depth next to a horizontal point.
 
@@ -393,13 +400,9 @@ def surface_elevation(
         x: (N, 3) positions, m. kind: (N,) 0 = fluid. point_xy: (2,) m.
         radius: horizontal search radius, m. dp: particle spacing, m. depth: still depth h, m.
         maximum: combines the highest particle over MPI ranks (``common.partial``'s third
-            item) when x holds one rank's particles.
+            item) when x holds one rank's particles; None: x holds them all.
     """
-    p = np.asarray(point_xy, dtype=float)
-    near = _fluid_in_box(x, kind, p - radius, p + radius)
-    d = x[near, :2] - p
-    sel = near[np.einsum("ij,ij->i", d, d) < radius * radius]
-    top = maximum(float(x[sel, 2].max()) if sel.size else -math.inf)
+    top = float(_highest_fluid(x, kind, point_xy, radius, maximum)[0])
     if top == -math.inf:
         return math.nan
     return float(top + 0.5 * dp - depth)

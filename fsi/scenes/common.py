@@ -232,18 +232,22 @@ def _sum_here(a) -> np.ndarray:
     return np.asarray(a, dtype=np.float64)
 
 
+def _max_here(a):
+    return float(a) if np.ndim(a) == 0 else np.asarray(a, dtype=np.float64)
+
+
 def partial(fluid):
     """(particles, sum, maximum) for a gauge that reduces over the particles.
 
     For a fluid divided over MPI ranks (the runner's view of a
     :class:`fluid_sph.distributed.DistributedFluid`) the particles are this rank's and
-    ``sum(array)`` / ``maximum(number)`` combine every rank's parts (collective: every rank
+    ``sum(array)`` / ``maximum(number or array, element-wise)`` combine every rank's parts (collective: every rank
     samples the gauges); otherwise the particles are all of them and both return their
     argument. Reading ``fluid.state`` instead would gather every particle every sample.
     """
     if hasattr(fluid, "local_state"):
         return fluid.local_state, fluid.allreduce_sum, fluid.allreduce_max
-    return fluid.state, _sum_here, float
+    return fluid.state, _sum_here, _max_here
 
 
 def shepard_pressure(fluid, point: np.ndarray) -> float:
