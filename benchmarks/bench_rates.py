@@ -28,7 +28,9 @@ Each block ends with the ratios the throughput goals are stated in (measured in 
 run, so that machines of different speed compare): the full step over the rates alone
 (goal >= 0.85), the rates over the plain gather loop (``--baseline``; goal >= 4 in 3D), and
 the split of the step (search: order, EOS and cell list; rates; advance: leap-frog and
-guards; dt: the stable step). ``--sort-ab`` times the step with the particles put in cell
+guards; dt: the stable step), and the step's ratio again with the step and the rates alone
+called in turn (the repeated calls of the first figure keep the block's arrays in the caches
+from call to call; a step's rates find them where the step's other passes left them). ``--sort-ab`` times the step with the particles put in cell
 order every evaluation, every 10 (the default) and never; ``--chunks-ab`` the counting
 sort serial against one chunk per thread (``neighbours.counting_sort_chunked``), alone and
 in the whole step.
@@ -326,6 +328,23 @@ def bench(n: int, dim: int, a, threads: int) -> None:
         print(
             f"{dim}D ratio full step / rates alone: {rates_t / med_f:.2f} (goal >= 0.85; rates "
             f"alone {rates_t * 1e3:.1f} ms, the better of the two timings)"
+        )
+        # the same ratio with the two interleaved call by call: each rates-alone call follows
+        # a step, so both see the machine of that moment and caches the step has just used
+        # (the repeated calls above keep the block's packed arrays hot between calls)
+        w_step, w_rates = [], []
+        for _ in range(max(a.repeat, 10)):
+            t0 = time.perf_counter()
+            solver.step()
+            t1 = time.perf_counter()
+            compute_rates(*args)
+            w_rates.append(time.perf_counter() - t1)
+            w_step.append(t1 - t0)
+        ms, mr = statistics.median(w_step), statistics.median(w_rates)
+        print(
+            f"{dim}D ratio full step / rates alone, interleaved: {mr / ms:.2f} (step "
+            f"{ms * 1e3:.1f} ms, rates alone {mr * 1e3:.1f} ms, medians of {len(w_step)} "
+            "alternating calls)"
         )
         if a.sort_ab:
             for every in (1, 10, 0):

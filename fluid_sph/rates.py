@@ -589,11 +589,18 @@ def _sums(X, Y, Z, FL, R, A, active, dim, cell_start, grid, kernel, support, pc)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _finish(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
+def _finish(A, FL, active, pos_src, R, gx, gy, gz, acc, drho, de):
     """Rates of the active entries from the sums A, written at pos_src[i] of the unsorted
     outputs; gravity for fluid particles. Walls get the fluid force per unit wall mass, no
-    gravity (they are not integrated)."""
+    gravity (they are not integrated).
+
+    Returns (max (c + |v|) m/s, max |a| m/s^2) over the active fluid entries: the limits
+    of the stable time step (eq 35), with the same operations as
+    ``integrator.step_limits`` on the written rates, so that the solver needs no pass of
+    its own for them."""
     dim = acc.shape[1]
+    cmax = 0.0
+    amax = 0.0
     for i in prange(A.shape[0]):
         if not active[i]:
             continue
@@ -601,10 +608,23 @@ def _finish(A, FL, active, pos_src, gx, gy, gz, acc, drho, de):
         drho[k] = A[i, 3]
         de[k] = A[i, 4]
         fl = 1.0 if FL[i] else 0.0
-        acc[k, 0] = A[i, 0] + fl * gx
-        acc[k, 1] = A[i, 1] + fl * gy
+        ax = A[i, 0] + fl * gx
+        ay = A[i, 1] + fl * gy
+        acc[k, 0] = ax
+        acc[k, 1] = ay
+        a2 = ax * ax + ay * ay
         if dim == 3:
-            acc[k, 2] = A[i, 2] + fl * gz
+            az = A[i, 2] + fl * gz
+            acc[k, 2] = az
+            a2 += az * az
+        if FL[i]:
+            b = _NR * i + _VX
+            v2 = 0.0
+            for d in range(dim):
+                v2 += R[b + d] * R[b + d]
+            cmax = max(cmax, R[_NR * i + _C] + np.sqrt(v2))
+            amax = max(amax, np.sqrt(a2))
+    return cmax, amax
 
 
 def compute_rates(
@@ -634,6 +654,10 @@ def compute_rates(
             at the entries' own indices (pos_src).
         buffers: a PackBuffers kept by the caller between calls (None: allocate).
 
+    Returns:
+        (cmax, amax): max (c + |v|) in m/s and max |a| in m/s^2 over the written fluid
+        entries (the time-step limits of ``integrator.step_limits``, bit for bit).
+
     The symmetric form (each pair once) is used in 3D, where it is about 1.2x faster at
     56 neighbours; the gather form in 2D, where it is about 1.15x faster at 20
     (``benchmarks/bench_rates.py``). Both give the same rates to rounding.
@@ -645,4 +669,4 @@ def compute_rates(
     _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active)
     _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
           support, pc)  # fmt: skip
-    _finish(A, FL, active, pos_src, pc[5], pc[6], pc[7], acc, drho, de)
+    return _finish(A, FL, active, pos_src, R, pc[5], pc[6], pc[7], acc, drho, de)

@@ -180,6 +180,9 @@ class FluidSolver:
         self._kernel = kernel_id(config.kernel)
         self._wfac = sigma(self._kernel, config.dim) / config.h ** (config.dim + 1)
         self._v_pred = np.zeros_like(state.x)
+        #: (max c + |v|, max |a|) of the fluid from the last rates evaluation; None once the
+        #: accelerations or velocities may have changed (stable_dt then takes a pass of its own)
+        self._limits = None
         self._pack = rates.PackBuffers()  # the rates' packed arrays, reused from step to step
         self._rates_ready = False
         self._ext_power = 0.0
@@ -359,7 +362,7 @@ class FluidSolver:
             drho = np.empty(n_own)
             de = np.empty(n_own)
         t1 = _time.perf_counter()
-        rates.compute_rates(
+        self._limits = rates.compute_rates(
             x, v, m_t, rho_t, p_t, c_t, kind_t, order, val_src, n_own, start, grid.origin,
             grid.cell, grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
             cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0, self.c_ref,
@@ -476,17 +479,23 @@ class FluidSolver:
         s = self.state
         fl = s.kind == FLUID
         s.acc[fl] += forces[fl] / s.m[fl, None]
+        self._limits = None
         self._ext_power += float(np.sum(forces[fl] * self._v_pred[fl]))
 
     def stable_dt(self) -> float:
         """min of the eq 35 candidates at level k (no beta), s.
 
         Acoustic 0.25 h / max(c + |v|), viscous 0.125 h^2 rho0 / mu, body force
-        0.25 sqrt(h / max|a|) (Morris et al. 1997).
+        0.25 sqrt(h / max|a|) (Morris et al. 1997). Right after :meth:`compute_rates` the
+        maxima come from the rates kernel's last pass; otherwise (forces added since, a
+        restored state) from a pass over the particles.
         """
         cfg = self.cfg
         s = self.state
-        cmax, amax = integrator.step_limits(self._v_pred, s.acc, s.c, s.kind)
+        if self._limits is not None:
+            cmax, amax = self._limits
+        else:
+            cmax, amax = integrator.step_limits(self._v_pred, s.acc, s.c, s.kind)
         h = cfg.h
         dt = 0.25 * h / max(cmax, 1e-30)
         if cfg.viscosity > 0:
@@ -532,6 +541,7 @@ class FluidSolver:
         self.time += dt
         self.step_count += 1
         self._rates_ready = False
+        self._limits = None
         self.timings["advance"] += _time.perf_counter() - t0
         self._suspects = int(suspects)
         if guard:
@@ -632,6 +642,7 @@ class FluidSolver:
         for k in self.timings:
             self.timings[k] = float(d.get(f"timings.{k}", 0.0))
         self._rates_ready = False
+        self._limits = None
 
     # -- guards --------------------------------------------------------------------------
     def total_energy(self) -> float:

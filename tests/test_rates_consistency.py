@@ -304,3 +304,43 @@ def test_pack_buffers_reused_across_sizes_give_the_same_rates():
         for a, b in zip(*out, strict=True):
             np.testing.assert_array_equal(a, b)
     assert buffers.capacity >= n
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_returned_step_limits_are_those_of_the_written_fluid_rates(dim):
+    # compute_rates returns max(c + |v|) and max|a| of the fluid entries it writes, for the
+    # solver's time step: they must be integrator.step_limits over those entries bit for bit
+    # (walls, halo entries and symmetry images excluded: here the moving walls and the
+    # images are faster than the fluid, so counting them would change the maxima)
+    from fluid_sph.integrator import step_limits
+
+    s = scene(dim, seed=53)
+    s["v"][s["kind"] == 2] = 2.0  # moving walls faster than the fluid
+    n = s["x"].shape[0]
+    h = 1.3 * s["dp"]
+    gvec = np.zeros(3)
+    gvec[dim - 1] = -9.81
+    kid = kernel_id("cubic")
+    support = SUPPORT[kid] * h
+    n_own = int(0.9 * n)
+    src = np.arange(40)
+    xg = s["x"][src].copy()
+    xg[:, 0] = -0.002 - xg[:, 0]
+    vg = 10.0 * s["v"][src]  # images faster than any particle: they must not count
+    x = np.concatenate([s["x"], xg])
+    v = np.concatenate([s["v"], vg])
+    idx = np.concatenate([np.arange(n), src])
+    grid, order, start, _ = neighbours.build(x, support, 2)
+    acc = np.empty((n_own, dim))
+    drho = np.empty(n_own)
+    de = np.empty(n_own)
+    got = compute_rates(
+        x, v, s["m"], s["rho"], s["p"], s["c"], s["kind"], order, idx[order], n_own, start,
+        grid.origin, grid.cell, grid.counts, grid.reach, kid, h, support,
+        sigma(kid, dim) / h ** (dim + 1), 0.0015, 0.02, 0.1, gvec, RHO0, C0, acc, drho, de,
+    )  # fmt: skip
+    want = step_limits(np.ascontiguousarray(v[:n_own]), acc, s["c"][:n_own], s["kind"][:n_own])
+    assert got == want
+    # counting the walls too (a filter dropped) would have changed the maxima
+    every = np.zeros(n_own, dtype=np.int8)
+    assert step_limits(np.ascontiguousarray(v[:n_own]), acc, s["c"][:n_own], every) != want

@@ -60,3 +60,39 @@ def test_results_do_not_depend_on_the_sort_interval():
 def test_sort_interval_must_be_a_non_negative_integer(bad):
     with pytest.raises(ValueError, match="sort_interval"):
         FluidConfig(dim=3, dp=DP, sort_interval=bad)
+
+
+def test_stable_dt_from_the_rates_pass_equals_a_pass_of_its_own():
+    # the solver takes max(c + |v|) and max|a| from the rates kernel's last pass instead of a
+    # pass of its own: over a collapsing block with walls and symmetry images the time step
+    # must be the one integrator.step_limits gives, bit for bit, and added forces (which
+    # change the accelerations) must be seen
+    from fluid_sph.integrator import step_limits
+
+    eos = EOSParams(name="tait", rho0=1000.0, sound_speed=20.0)
+    lo, hi = np.zeros(3), np.array([0.4, 0.12, 0.3])
+    fluid = setup.block(lo, [6 * DP, 4 * DP, 8 * DP], DP)
+    walls = box_walls(lo, hi, DP, 3, open_sides=("z+", "y-"))
+    state = setup.at_rest(fluid, walls, 1, DP, eos, 9.81, 0.0, [(lo, np.array([6, 4, 8]) * DP)])
+    cfg = FluidConfig(
+        dim=3, dp=DP, eos=eos, gravity=9.81, symmetry=(SymmetryPlane(1, 0.0, 1),),
+        domain_lo=lo - 0.1, domain_hi=hi + 0.1,
+    )  # fmt: skip
+    solver = FluidSolver(cfg, state)
+    s = solver.state
+    for k in range(12):
+        solver.compute_rates()
+        got = solver.stable_dt()
+        solver._limits = None  # the pass of its own
+        assert got == solver.stable_dt(), f"step {k}"
+        solver.advance(cfg.dt_scale * got)
+    solver.compute_rates()
+    before = solver.stable_dt()
+    push = np.zeros_like(s.x)
+    push[s.kind == 0, 0] = 1e5 * s.m[s.kind == 0]  # enough to make |a| limit the step
+    solver.add_forces(push)
+    cmax, amax = step_limits(solver.velocity_k, s.acc, s.c, s.kind)
+    assert solver.stable_dt() == min(
+        0.25 * cfg.h / cmax, 0.25 * np.sqrt(cfg.h / amax), 0.125 * cfg.h**2 * 1000.0 / cfg.viscosity
+    )
+    assert solver.stable_dt() != before
