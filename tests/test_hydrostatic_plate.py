@@ -242,3 +242,38 @@ def test_default_elastic_acceptance(tmp_path):
     assert abs(r["p_center_Pa"] / 19620.0 - 1.0) < 0.02
     assert abs(r["force_over_weight"] - 1.0) < 0.01
     assert r["vmax_late_m_s"] < 0.01
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_side_walls_replace_the_end_planes(dim):
+    # side_walls=true: wall particles beside the plate's ends instead of the planes x = 0, L
+    # (to measure what the planes save); the fluid is the same, the walls fill the kernel
+    # support (3 layers at lambda 1.2, cubic) from the first layer to 0.1 H above the top
+    sc = api.build_scene("hydrostatic-plate", dim=dim, side_walls=True, **COARSE)
+    ref = api.build_scene("hydrostatic-plate", dim=dim, **COARSE)
+    s, s0 = sc.fluid.state, ref.fluid.state
+    fl = s.kind == 0
+    assert np.array_equal(s.x[fl], s0.x)
+    walls = s.x[~fl]
+    rows = 10 + 1  # the 10 fluid rows and a tenth of 0.2 m above them
+    across = 4 if dim == 3 else 1
+    assert walls.shape[0] == 2 * 3 * rows * across
+    assert np.all((walls[:, 0] < 0.0) | (walls[:, 0] > 0.2))
+    assert walls[:, -1].min() == pytest.approx(s0.x[:, -1].min(), abs=1e-12)
+    axes = sorted(p.axis for p in sc.fluid.cfg.symmetry)
+    assert axes == ([1, 1] if dim == 3 else [])
+
+
+def test_side_walls_carry_no_weight_at_rest():
+    # walls beside a column at rest take no vertical load (no motion, no shear): the plate
+    # carries the weight as with the planes, within the column's momentum bound over the
+    # averaging window T, M 2 v_max / T (see test_first_layer_stays_at_its_height), with the
+    # run's own largest late speed v_max
+    sc = api.build_scene("hydrostatic-plate", side_walls=True, t_end=0.3, **COARSE)
+    res = runner.run(sc, None, progress=False)
+    assert res.ok, res.summary.get("diagnosis")
+    r = res.results
+    T = res.summary["t_reached_s"] * sc.params["settle_fraction"]
+    v_max = r["vmax_late_m_s"]
+    assert v_max < 0.05  # at rest: well below the disordered column's 0.1 m/s
+    assert r["force_over_weight"] == pytest.approx(1.0, abs=2 * v_max / (9.81 * T))

@@ -89,7 +89,7 @@ import numpy as np
 from coupling.contact import PenaltyContact
 from coupling.coupler import CouplerSettings
 from fluid_sph import boundaries, setup
-from fluid_sph.solver import FluidSolver
+from fluid_sph.solver import FluidSolver, wall_layers
 from fluid_sph.state import ParticleState
 
 from ..params import Param, ParameterError
@@ -98,7 +98,8 @@ from . import common
 
 LEAVES_OUT = [
     "the tank's side walls: symmetry planes x = 0 and x = L (and y = 0, y = width in 3D) hold "
-    "the column, as the paper's Fig 3 (no wall particles, no wall friction)",
+    "the column, as the paper's Fig 3 (no wall particles, no wall friction; side_walls=true "
+    "puts wall particles at x = 0 and x = L instead)",
     "the third dimension by default (2D plane strain; --dim 3 is a slice of slice_width "
     "with rollers on the plate's faces, which reproduces plane strain)",
     "plate damping (solid_damping = 0, as the paper: it settles by radiating into the water)",
@@ -146,6 +147,10 @@ PARAMS = common.fluid_params(dp=0.02, t_end=1.0, field_interval=0.1) + [
     Param("policy", "subcycle", "-",
           "time step: global (one dt, eq 35) or subcycle (solid sub-steps per fluid step)",
           choices=("global", "subcycle")),
+    Param("side_walls", False, "-",
+          "wall particles (dynamic boundary, enough layers for the kernel support) beside "
+          "the plate's ends instead of the symmetry planes x = 0 and x = L: what the "
+          "planes save"),
     Param("settle_fraction", 0.3, "-", "final fraction of the run averaged for the results",
           low=0.01, high=1.0),
     Param("p_window", 0.1, "m", "half-width of the centre window of p_center_Pa", low=0.0,
@@ -292,10 +297,19 @@ def build(values: dict) -> Scene:
     lo[-1] = t + th - 0.5 * dp  # first layer at one contact thickness above the plate
     hi[-1] = lo[-1] + H
     fx = setup.block(lo, hi, dp)
-    state = setup.at_rest(
-        fx, np.zeros((0, dim)), 1, dp, eos, g, common.initial_energy(v), [(lo, hi)]
-    )
-    planes = [boundaries.SymmetryPlane(0, 0.0, 1), boundaries.SymmetryPlane(0, L, -1)]
+    walls = np.zeros((0, dim))
+    planes = []
+    if v["side_walls"]:
+        # the tank's walls beside the plate's ends, from the first layer up to a tenth of
+        # the depth above the surface; open below (the plate) and, in 3D, across the slice
+        top = hi.copy()
+        top[-1] += 0.1 * H
+        layers = wall_layers(v["h_factor"], v["kernel"])
+        shut = ("y-", "y+") if dim == 2 else ("y-", "y+", "z-", "z+")
+        walls = boundaries.box_walls(lo, top, dp, layers, open_sides=shut)
+    else:
+        planes = [boundaries.SymmetryPlane(0, 0.0, 1), boundaries.SymmetryPlane(0, L, -1)]
+    state = setup.at_rest(fx, walls, 1, dp, eos, g, common.initial_energy(v), [(lo, hi)])
     if dim == 3:
         planes += [boundaries.SymmetryPlane(1, 0.0, 1), boundaries.SymmetryPlane(1, width, -1)]
     dom_lo = lo - 2.0 * dp
@@ -446,6 +460,12 @@ def build(values: dict) -> Scene:
         f"plate theory w_mid = {w_ref:.4e} m (with Timoshenko shear {w_shear:.4e} m; with the "
         f"model's actual water weight {w_weight:.4e} m)",
         f"solid: {v['solid']}" + (f" ({solid.describe()})" if elastic else ""),
+        (
+            f"side walls: {int(np.count_nonzero(~fl_mask))} wall particles at x = 0 and x = L "
+            "(instead of the symmetry planes there)"
+        )
+        if v["side_walls"]
+        else "sides x = 0 and x = L: symmetry planes (no wall particles)",
     ]
     if dim == 3:
         notes.append(
