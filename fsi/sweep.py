@@ -1078,9 +1078,8 @@ class Advice:
 
         if self.cheapest is not None:
             lines.append(f"[advise] cheapest within {pct}: {desc(self.cheapest)}")
-            lines.append(
-                f"[advise] {len(self.within)} of {len(self.candidates)} completed runs are within"
-            )
+            n_in, n_all = len(self.within), len(self.candidates)
+            lines.append(f"[advise] {n_in} of {n_all} completed runs are within {pct}")
             if self.closest is not None and self.closest is not self.cheapest:
                 lines.append(f"[advise] most accurate: {desc(self.closest)}")
         else:

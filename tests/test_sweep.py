@@ -272,7 +272,8 @@ def test_advisor_relative_error_column_reads_fractions():
     assert a.cheapest["run"] == "run_001" and [r["run"] for r in a.within] == ["run_001", "run_002"]
     assert a.closest["run"] == "run_002"
     text = a.text(plan.axis_names)
-    assert "cheapest within 5%: run_001 (dp=0.03)" in text and "2 of 3 completed" in text
+    assert "cheapest within 5%: run_001 (dp=0.03)" in text
+    assert "2 of 3 completed runs are within 5%" in text
     # tighter than any run: says so and names the closest
     a = sweep.advise(rows, 0.005)
     assert a.cheapest is None and a.closest["run"] == "run_002"
