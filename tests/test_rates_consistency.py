@@ -236,6 +236,32 @@ def test_dense_cluster_grows_the_per_pair_buffers():
     check(got, ref, scales)
 
 
+def _cubic_pars(s, dim):
+    """(h, gravity (3,), kernel id, support) of the image tests: cubic kernel, h = 1.3 dp."""
+    h = 1.3 * s["dp"]
+    gvec = np.zeros(3)
+    gvec[dim - 1] = -9.81
+    kid = kernel_id("cubic")
+    return h, gvec, kid, SUPPORT[kid] * h
+
+
+def _with_images(s, count, speed=1.0):
+    """Positions and velocities extended with symmetry images of the first ``count``
+    particles mirrored in x = -0.001 (velocities mirrored and scaled by ``speed``), and the
+    index of the particle each entry takes its values from."""
+    src = np.arange(count)
+    xg = s["x"][src].copy()
+    xg[:, 0] = -0.002 - xg[:, 0]
+    vg = speed * s["v"][src]
+    vg[:, 0] *= -1.0
+    n = s["x"].shape[0]
+    return (
+        np.concatenate([s["x"], xg]),
+        np.concatenate([s["v"], vg]),
+        np.concatenate([np.arange(n), src]),
+    )
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_images_take_their_values_from_the_particles_they_copy(dim):
     # symmetry images: positions and velocities from the extended x, v; mass, density,
@@ -243,22 +269,11 @@ def test_images_take_their_values_from_the_particles_they_copy(dim):
     # the all-pairs reference on the scene with the images written out in full
     s = scene(dim, seed=31)
     n = s["x"].shape[0]
-    h = 1.3 * s["dp"]
-    gvec = np.zeros(3)
-    gvec[dim - 1] = -9.81
-    kid = kernel_id("cubic")
-    support = SUPPORT[kid] * h
+    h, gvec, kid, support = _cubic_pars(s, dim)
     n_own = int(0.9 * n)  # the last tenth plays halo entries: read, never written
-    src = np.arange(50)  # images of the first 50 particles mirrored in x = -0.001
-    xg = s["x"][src].copy()
-    xg[:, 0] = -0.002 - xg[:, 0]
-    vg = s["v"][src].copy()
-    vg[:, 0] *= -1.0
-    x = np.concatenate([s["x"], xg])
-    v = np.concatenate([s["v"], vg])
-    idx = np.concatenate([np.arange(n), src])
+    x, v, idx = _with_images(s, 50)
     full = {k: s[k][idx] for k in ("m", "rho", "p", "c", "kind")}
-    full.update(x=x, v=v, active=np.arange(n + src.size) < n_own)
+    full.update(x=x, v=v, active=np.arange(x.shape[0]) < n_own)
     ref, scales = reference(full, "cubic", h, 0.0015, 0.02, 0.1, gvec)
     grid, order, start, _ = neighbours.build(x, support, 2)
     acc = np.empty((n_own, dim))
@@ -317,19 +332,9 @@ def test_returned_step_limits_are_those_of_the_written_fluid_rates(dim):
     s = scene(dim, seed=53)
     s["v"][s["kind"] == 2] = 2.0  # moving walls faster than the fluid
     n = s["x"].shape[0]
-    h = 1.3 * s["dp"]
-    gvec = np.zeros(3)
-    gvec[dim - 1] = -9.81
-    kid = kernel_id("cubic")
-    support = SUPPORT[kid] * h
+    h, gvec, kid, support = _cubic_pars(s, dim)
     n_own = int(0.9 * n)
-    src = np.arange(40)
-    xg = s["x"][src].copy()
-    xg[:, 0] = -0.002 - xg[:, 0]
-    vg = 10.0 * s["v"][src]  # images faster than any particle: they must not count
-    x = np.concatenate([s["x"], xg])
-    v = np.concatenate([s["v"], vg])
-    idx = np.concatenate([np.arange(n), src])
+    x, v, idx = _with_images(s, 40, speed=10.0)  # images faster than any particle
     grid, order, start, _ = neighbours.build(x, support, 2)
     acc = np.empty((n_own, dim))
     drho = np.empty(n_own)
