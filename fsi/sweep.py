@@ -1166,6 +1166,11 @@ def _scale(ax, which: str, vals) -> None:
         (ax.set_xscale if which == "x" else ax.set_yscale)("log")
 
 
+def _finite(v) -> bool:
+    """A measured error: not missing (None) and not NaN (a region the run did not reach)."""
+    return v is not None and math.isfinite(v)
+
+
 def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> list[pathlib.Path]:
     """Write the sweep's PNGs; returns their paths.
 
@@ -1181,8 +1186,10 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
 
     out = pathlib.Path(out)
     axes = list(meta["axes"])
-    errs = study_error_columns(rows)
     done = [r for r in rows if r["status"] == "completed"]
+    # a column that no completed run measured (e.g. region III of a run shorter than 2 s)
+    # gets no panel of its own
+    errs = [c for c in study_error_columns(rows) if any(_finite(r["errors"].get(c)) for r in done)]
     written = []
     for a in axes:
         if not errs or not done:
@@ -1194,7 +1201,7 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
         for ax, c in zip(panels, errs, strict=True):
             allv = []
             for label, grp in _groups(done, axes, a).items():
-                pts = [(r[a], abs(r["errors"][c])) for r in grp if r["errors"].get(c) is not None]
+                pts = [(r[a], abs(r["errors"][c])) for r in grp if _finite(r["errors"].get(c))]
                 if not pts:
                     continue
                 if numeric:
@@ -1240,7 +1247,7 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
         fig = _figure(6.5, 1.2 + 3.0 * len(errs))
         panels = fig.subplots(len(errs), 1, squeeze=False)[:, 0]
         for ax, c in zip(panels, errs, strict=True):
-            sel = [r for r in done if r["errors"].get(c) is not None and r["wall_time_s"]]
+            sel = [r for r in done if _finite(r["errors"].get(c)) and r["wall_time_s"]]
             e = [abs(r["errors"][c]) for r in sel]
             w = [r["wall_time_s"] for r in sel]
             front = pareto_front(e, w)

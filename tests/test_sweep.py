@@ -430,3 +430,26 @@ def test_scene_named_primary_error_comes_first():
     assert error_columns(s) == ["front_rms_m", "energy_error_estimate_J"]
     s["results"]["primary_error_metric"] = "missing"
     assert error_columns(s) == ["energy_error_estimate_J", "front_rms_m"]
+
+
+def _png_height(path) -> int:
+    """Height in pixels from a PNG's IHDR chunk (bytes 20-24, big-endian)."""
+    with open(path, "rb") as f:
+        head = f.read(24)
+    return int.from_bytes(head[20:24], "big")
+
+
+def test_an_error_no_run_measured_gets_no_panel(tmp_path):
+    # a column that is NaN in every completed run (region III of runs shorter than 2 s) must
+    # not add an empty panel: the figures are those of the rows without that column
+    plan, rows = _rows([(0.04, "completed", 0.12, 1.0), (0.02, "completed", -0.03, 4.0)])
+    meta = plan.meta()
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "nan").mkdir()
+    plain = sweep.write_plots(tmp_path / "plain", meta, rows)
+    for r in rows:
+        r["errors"]["rms_error_III_N"] = math.nan
+    with_nan = sweep.write_plots(tmp_path / "nan", meta, rows)
+    assert [p.name for p in with_nan] == [p.name for p in plain]
+    for a, b in zip(plain, with_nan, strict=True):
+        assert _png_height(b) == _png_height(a), b.name
