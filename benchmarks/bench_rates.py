@@ -30,8 +30,9 @@ run, so that machines of different speed compare): the full step over the rates 
 the split of the step (search: order, EOS and cell list; rates; advance: leap-frog and
 guards; dt: the stable step), and the step's ratio again with the step and the rates alone
 called in turn (the repeated calls of the first figure keep the block's arrays in the caches
-from call to call; a step's rates find them where the step's other passes left them). ``--sort-ab`` times the step with the particles put in cell
-order every evaluation, every 10 (the default) and never; ``--chunks-ab`` the counting
+from call to call; a step's rates find them where the step's other passes left them).
+``--sort-ab`` times the step with the particles put in cell order every evaluation, every
+10 (the default) and never; ``--chunks-ab`` the counting
 sort serial against one chunk per thread (``neighbours.counting_sort_chunked``), alone and
 in the whole step.
 
