@@ -304,6 +304,9 @@ class DistributedFluid:
         self.halo_received = 0
         self.halo_evaluations = 0
         self.comm_time = 0.0  # s in halo exchange, migration and reductions
+        # s of comm_time spent in the halo exchange, which runs inside compute_rates (inside
+        # the local solver's "search" timing, waiting for the other ranks included)
+        self.halo_time = 0.0
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
 
@@ -576,7 +579,9 @@ class DistributedFluid:
             send.append(rows)
         recv = self.comm.alltoall(send)
         got = [r for r in recv if r is not None and r.shape[0]]
-        self.comm_time += _time.perf_counter() - t0
+        spent = _time.perf_counter() - t0
+        self.comm_time += spent
+        self.halo_time += spent
         self.halo_last = sum(r.shape[0] for r in got)
         self.halo_received += self.halo_last
         self.halo_evaluations += 1

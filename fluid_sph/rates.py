@@ -22,7 +22,8 @@ For particle i (sums over neighbours j within the kernel support, grad = grad_i 
 eta^2 = 0.01 h^2. Boundary (wall) particles get drho/dt and de/dt from fluid neighbours
 (dynamic boundary particles); their ``acc`` is the force of the fluid on them per unit mass
 (no gravity), which the integrator does not apply but which sums to the fluid force on a
-wall or structure. Wall-wall pairs are skipped.
+wall or structure. Wall-wall pairs are skipped, and in 3D the pairs of two entries whose
+rates are not written (halo, symmetry images).
 
 The particles ("local + halo") come in any order with the counting sort's index into cell
 order; rates are written for the local entries (index < n_own), at their own indices. Halo
@@ -112,9 +113,10 @@ def _psi(rhoj, rhoi, hyd):
 
 
 @njit(cache=True, error_model="numpy")
-def _scan(X, Y, Z, FL, wall, lo, hi, ui, xi, yi, zi, s2, buf, m):
+def _scan(X, Y, Z, FL, wall, ACT, passive, lo, hi, ui, xi, yi, zi, s2, buf, m):
     """Append the j in [lo, hi), j != ui, with |x_i - x_j|^2 < s2 (fluid j only if
-    ``wall``) to buf[m:]; returns the new count.
+    ``wall``; active j only if ``passive``, i.e. i is a halo or image entry whose rates are
+    not written) to buf[m:]; returns the new count.
 
     Blocks of 4 candidates give a 4-bit mask (simd.mask4) whose set bits are appended
     through _LUT/_POP (simd.store4). Reads up to 3 entries past hi (the arrays are padded)
@@ -126,6 +128,9 @@ def _scan(X, Y, Z, FL, wall, lo, hi, ui, xi, yi, zi, s2, buf, m):
         if wall:  # a wall particle skips wall-wall pairs
             for k in range(4):
                 msk &= ~(uint64(not FL[j0 + uint64(k)]) << uint64(k))
+        if passive:  # a pair of two unwritten entries changes no written rate
+            for k in range(4):
+                msk &= ~(uint64(not ACT[j0 + uint64(k)]) << uint64(k))
         rem = hi - j0
         if rem < uint64(4):
             msk &= (uint64(1) << rem) - uint64(1)
@@ -313,7 +318,7 @@ def _scatter(A, buf, m, T, mi, w):
 @njit(cache=True, parallel=True, error_model="numpy")
 def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active):
     """Packed copies for the loops, gathered from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
-    R: _NR N + 4; A: (N, _NA); active: N, with N = len(pos_src)): entry i of the packed
+    R: _NR N + 4; A: (N, _NA); active: N + 4, with N = len(pos_src)): entry i of the packed
     (cell-ordered) arrays is position x[pos_src[i]], velocity v[pos_src[i]] and the values
     m, rho, P/rho^2 (formed here from p and rho), c, kind of particle val_src[i] (pos_src =
     val_src without symmetry images; an image takes its position from the extended x and its
@@ -328,6 +333,7 @@ def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, 
         Y[k] = 0.0
         Z[k] = 0.0
         FL[k] = False
+        active[k] = False
     for k in range(_NR * n, _NR * n + 4):
         R[k] = 0.0
     for i in prange(n):
@@ -374,11 +380,11 @@ class PackBuffers:
             self._fl = np.empty(cap + 4, dtype=np.bool_)
             self._r = np.empty(_NR * cap + 4)
             self._a = np.empty((cap, _NA))
-            self._act = np.empty(cap, dtype=np.bool_)
+            self._act = np.empty(cap + 4, dtype=np.bool_)
             self.capacity = cap
         return (
             self._x[: n + 4], self._y[: n + 4], self._z[: n + 4], self._fl[: n + 4],
-            self._r[: _NR * n + 4], self._a[:n], self._act[:n],
+            self._r[: _NR * n + 4], self._a[:n], self._act[: n + 4],
         )  # fmt: skip
 
 
@@ -407,9 +413,13 @@ def _gap(d, c, f, cell, eps):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _rates_pairs(X, Y, Z, FL, R, A, dim, cell_start, origin, cell, counts, reach, kernel, s2, pc):
+def _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                 kernel, s2, pc):  # fmt: skip
     """The sums A of the packed particles in the symmetric form: each pair once, tiles in
-    colours (3D). s2: support^2, pc: the pair constants of _pair_constants."""
+    colours (3D). s2: support^2, pc: the pair constants of _pair_constants.
+
+    Pairs of two inactive entries (halo or symmetry images, whose rates are not written)
+    are skipped: on two ranks of a 3D dam break they were 7.6 % of all pairs."""
     inv = 1.0 / cell
     eps = 1e-7 * cell
     nz_reach = reach if dim == 3 else 0
@@ -492,11 +502,12 @@ def _rates_pairs(X, Y, Z, FL, R, A, dim, cell_start, origin, cell, counts, reach
                             G = np.empty((_NR, cap))
                             T = np.empty((_NA, cap))
                         wall_i = not FL[i]
+                        passive = not active[i]
                         m = uint64(0)
                         for r in range(nr):
                             m = _scan(
-                                X, Y, Z, FL, wall_i, row_lo[r], row_hi[r], _NO_SELF, xi, yi, zi,
-                                s2, buf, m,
+                                X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
+                                _NO_SELF, xi, yi, zi, s2, buf, m,
                             )  # fmt: skip
                         # the kernel id as a literal: one compiled loop per kernel (_pair)
                         if kernel == 0:
@@ -551,7 +562,10 @@ def _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, coun
                     base = nx * (y + ny * z)
                     lo = uint64(cell_start[base + x0])
                     hi = uint64(cell_start[base + x1 + 1])
-                    m = _scan(X, Y, Z, FL, wall_i, lo, hi, uint64(i), xi, yi, zi, s2, buf, m)
+                    m = _scan(
+                        X, Y, Z, FL, wall_i, active, False, lo, hi, uint64(i), xi, yi, zi, s2,
+                        buf, m,
+                    )  # fmt: skip
             if kernel == 0:  # the kernel id as a literal (see _pair)
                 ax, ay, az, dr, den = _pair_sums(0, R, buf, m, i, pc)
             elif kernel == 1:
@@ -581,8 +595,8 @@ def _sums(X, Y, Z, FL, R, A, active, dim, cell_start, grid, kernel, support, pc)
     origin, cell, counts, reach = grid
     s2 = float(support) * float(support)
     if dim == 3:
-        _rates_pairs(X, Y, Z, FL, R, A, dim, cell_start, origin, cell, counts, reach, kernel,
-                     s2, pc)  # fmt: skip
+        _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                     kernel, s2, pc)  # fmt: skip
     else:
         _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
                       kernel, s2, pc)  # fmt: skip
