@@ -7,17 +7,28 @@ about 210,000 particles, fluid and boundary) is stepped ``--steps`` times after
 
 * 1 rank x 1 thread: the plain :class:`fluid_sph.solver.FluidSolver` (the serial path);
 * 2 ranks x 1 thread: :class:`fluid_sph.distributed.DistributedFluid`;
-* 1 rank x 2 threads and 2 ranks x 1 thread again: the same total threads.
+* 1 rank x 2 threads: the same total threads as 2 ranks x 1 thread;
+* two serial 1-thread runs of the whole problem at the same time: what this machine gives
+  two busy cores against one (shared caches and memory bandwidth, a VM's neighbours), the
+  ceiling of any 2-rank speed-up here.
 
 It prints the CPU model, the time per step of each, the speed-ups (goal: >= 1.8 from 1 to
-2 ranks at one thread each), the communication share of a step (halo exchange, migration,
-the reductions; the slowest rank's), the halo volume per rank and the messages per step,
+2 ranks at one thread each) and the same against the two-runs ceiling, the communication
+share of a step (halo exchange, migration, the reductions; the slowest rank's), each rank's
+compute without the waits in the halo exchange, the halo volume per rank and the messages per step,
 and a weak-scaling estimate for 8-64 ranks on paper (stated as such) from those measured
 figures and an assumed network (latency and bandwidth printed with it).
+
+With ``--alone`` it instead splits the same particles at the cut the ranks would take, in
+this one process (no MPI), and prints the pairs the 3D rates evaluate (serial, each rank with
+its halo, the halo-halo pairs among them) and each rank's solver timed alone against a
+fixed halo, step by step interleaved with the serial solver: the ranks' extra work without
+the second busy core.
 
 Usage::
 
     .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3]
+    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60]
 
 Run it on an otherwise idle machine: the figures are ratios measured in one run.
 """
@@ -56,6 +67,7 @@ def worker(args) -> None:
         fluid.step()
     comm.Barrier()
     c0 = getattr(fluid, "comm_time", 0.0)
+    w0 = getattr(fluid, "halo_time", 0.0)
     tm = fluid.timings
     busy0 = tm["search"] + tm["rates"] + tm["advance"]
     h0 = (getattr(fluid, "halo_received", 0), getattr(fluid, "halo_evaluations", 0))
@@ -73,7 +85,9 @@ def worker(args) -> None:
     }
     if args.mode == "distributed":
         comm_s = comm.allreduce(fluid.comm_time - c0, op=MPI.MAX)
-        busy = tm["search"] + tm["rates"] + tm["advance"] - busy0
+        # the halo exchange runs inside compute_rates ("search"): its time, waits included,
+        # is communication, not compute
+        busy = tm["search"] + tm["rates"] + tm["advance"] - busy0 - (fluid.halo_time - w0)
         out["compute_ms_per_rank"] = [1e3 * b / args.steps for b in comm.allgather(busy)]
         out["fluid_particles_per_rank"] = comm.allgather(
             int(np.count_nonzero(fluid.state.kind == 0))
@@ -91,6 +105,112 @@ def worker(args) -> None:
         print("RESULT " + json.dumps(out), flush=True)
 
 
+def _count_pairs(x, kind, n_own, support):
+    """(pairs, halo-halo pairs) within ``support`` of positions x (N, 3), wall-wall pairs
+    left out as the rates do; entries >= n_own are halo. A plain cell-list loop."""
+    from numba import njit
+
+    @njit(cache=False)
+    def count(x, kind, n_own, s2, cell, counts, order, start):
+        tot = 0
+        hh = 0
+        for i in range(x.shape[0]):
+            for dz in range(-1, 2):
+                z = cell[i, 2] + dz
+                if z < 0 or z >= counts[2]:
+                    continue
+                for dy in range(-1, 2):
+                    y = cell[i, 1] + dy
+                    if y < 0 or y >= counts[1]:
+                        continue
+                    for dx in range(-1, 2):
+                        xx = cell[i, 0] + dx
+                        if xx < 0 or xx >= counts[0]:
+                            continue
+                        k = xx + counts[0] * (y + counts[1] * z)
+                        for q in range(start[k], start[k + 1]):
+                            j = order[q]
+                            if j <= i or (kind[i] != 0 and kind[j] != 0):
+                                continue
+                            d = x[i] - x[j]
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < s2:
+                                tot += 1
+                                if i >= n_own and j >= n_own:
+                                    hh += 1
+        return tot, hh
+
+    cell = ((x - x.min(axis=0)) / support).astype(np.int64)
+    counts = cell.max(axis=0) + 1
+    key = cell[:, 0] + counts[0] * (cell[:, 1] + counts[1] * cell[:, 2])
+    order = np.argsort(key, kind="stable")
+    start = np.searchsorted(key[order], np.arange(counts.prod() + 1))
+    return count(x, kind, n_own, support * support, cell, counts, order, start)
+
+
+def alone(a) -> None:
+    """The ranks' work without MPI and without a second busy core (see the docstring)."""
+    import dataclasses
+
+    import fsi.api as api
+    from fluid_sph.distributed import HaloBatch, _subset
+    from fluid_sph.solver import FluidSolver
+    from fsi.dryrun import cpu_model
+
+    print(f"CPU: {cpu_model()}; one process, one thread; 3D dam break, dp {a.dp} m")
+    full = api.build_scene("dam-break", dim=3, dp=a.dp, t_end=10.0).fluid
+    full.update_eos()
+    s, support = full.state, full.cfg.support
+    # the 2-rank cut of DistributedFluid: the weighted median along x (to one particle
+    # here, to one histogram bin there)
+    w = np.where(s.kind == 0, 1.0, a.boundary_weight)
+    o = np.argsort(s.x[:, 0], kind="stable")
+    cum = np.cumsum(w[o])
+    cut = s.x[o[np.searchsorted(cum, cum[-1] / 2)], 0]
+    ax = s.x[:, 0]
+    ranks = []
+    for lo, hi in ((-np.inf, cut), (cut, np.inf)):
+        mine = np.flatnonzero((ax >= lo) & (ax < hi))
+        near = np.flatnonzero(
+            ((ax >= lo - support) & (ax < lo)) | ((ax >= hi) & (ax < hi + support))
+        )
+        halo = HaloBatch(x=s.x[near].copy(), v=s.v[near].copy(), rho=s.rho[near].copy(),
+                         p=s.p[near].copy(), c=s.c[near].copy(), m=s.m[near].copy(),
+                         kind=s.kind[near].copy())  # fmt: skip
+        cfg = dataclasses.replace(full.cfg, domain_lo=tuple(full.domain_lo),
+                                  domain_hi=tuple(full.domain_hi), threads=1)  # fmt: skip
+        local = FluidSolver(cfg, _subset(s, mine))
+        local.c_ref = full.c_ref
+        local.set_halo_provider(lambda *_, h=halo: h)  # a halo frozen at the start
+        ranks.append((local, mine, near))
+    serial_pairs, _ = _count_pairs(s.x, s.kind, s.n, support)
+    print(f"cut at x = {cut:.4f} m (boundary weight {a.boundary_weight})")
+    print(f"pairs the 3D rates evaluate (wall-wall left out): serial {serial_pairs:,}")
+    tot = 0
+    for r, (_, mine, near) in enumerate(ranks):
+        x = np.concatenate([s.x[mine], s.x[near]])
+        kind = np.concatenate([s.kind[mine], s.kind[near]])
+        pairs, hh = _count_pairs(x, kind, mine.size, support)
+        tot += pairs - hh  # the rates skip the pairs of two halo entries
+        print(f"  rank {r}: {mine.size:,} particles + {near.size:,} halo: {pairs:,} pairs, "
+              f"{hh:,} of them halo-halo (skipped)")  # fmt: skip
+    print(f"  both ranks: {tot:,} pairs evaluated, {100 * (tot / serial_pairs - 1):+.1f} % "
+          "against serial (the pairs across the cut are evaluated on both ranks)")  # fmt: skip
+    solvers = [full] + [r[0] for r in ranks]
+    for f in solvers:
+        for _ in range(a.warmup):
+            f.step()
+    ms = [[] for _ in solvers]
+    for _ in range(a.steps):  # step by step, interleaved: the machine's drift hits all alike
+        for k, f in enumerate(solvers):
+            t0 = time.perf_counter()
+            f.step()
+            ms[k].append(1e3 * (time.perf_counter() - t0))
+    for q in (25, 50):
+        se, r0, r1 = (np.percentile(m, q) for m in ms)
+        print(f"  p{q} of {a.steps} steps: serial {se:.1f} ms, rank 0 alone {r0:.1f} ms, rank 1 "
+              f"alone {r1:.1f} ms: the ranks' work is {(r0 + r1) / se:.3f} x the serial's")  # fmt: skip
+
+
 def launch(ranks: int, threads: int, mode: str, a) -> dict:
     exe = pathlib.Path(sys.executable).with_name("mpiexec")
     cmd = [str(exe), "-n", str(ranks), sys.executable, __file__, "--worker", "--mode", mode,
@@ -98,10 +218,26 @@ def launch(ranks: int, threads: int, mode: str, a) -> dict:
            "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight)]  # fmt: skip
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
-    for line in r.stdout.splitlines():
+    return _result(cmd, r.stdout, r.stderr)
+
+
+def _result(cmd, stdout: str, stderr: str) -> dict:
+    for line in stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])
-    raise RuntimeError(f"{cmd} failed:\n{r.stdout[-2000:]}\n{r.stderr[-3000:]}")
+    raise RuntimeError(f"{cmd} failed:\n{stdout[-2000:]}\n{stderr[-3000:]}")
+
+
+def launch_pair(a) -> list[dict]:
+    """Two serial 1-thread runs of the whole problem at the same time (the ceiling)."""
+    exe = pathlib.Path(sys.executable).with_name("mpiexec")
+    cmd = [str(exe), "-n", "1", sys.executable, __file__, "--worker", "--mode", "serial",
+           "--threads", "1", "--dp", str(a.dp), "--steps", str(a.steps),
+           "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight)]  # fmt: skip
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env, cwd=ROOT) for _ in range(2)]  # fmt: skip
+    return [_result(cmd, *p.communicate()) for p in procs]
 
 
 def main() -> None:
@@ -112,6 +248,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="launches of each configuration")
     ap.add_argument("--boundary-weight", type=float, default=None,
                     help="balance weight of a boundary particle (default the module's)")  # fmt: skip
+    ap.add_argument("--alone", action="store_true",
+                    help="the ranks' work in one process: pair counts, each rank timed alone")  # fmt: skip
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--mode", default="serial", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -123,34 +261,43 @@ def main() -> None:
     if a.worker:
         worker(a)
         return
+    if a.alone:
+        alone(a)
+        return
     from fsi.dryrun import cpu_model
 
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs; load average {os.getloadavg()}")
     print(f"3D dam break, dp {a.dp} m, {a.steps} timed steps after {a.warmup} warm-up steps")
     # the configurations interleaved, --repeat times: this machine's speed drifts from
     # minute to minute, so each figure is the median of its repeats
-    runs = {"s1": [], "d2": [], "s1t2": []}
+    runs = {"s1": [], "d2": [], "s1t2": [], "pair": []}
     for _ in range(a.repeat):
         runs["s1"].append(launch(1, 1, "serial", a))
         runs["d2"].append(launch(2, 1, "distributed", a))
         runs["s1t2"].append(launch(1, 2, "serial", a))
+        two = launch_pair(a)  # the slower of the two: a 2-rank step waits for its slower rank
+        runs["pair"].append(max(two, key=lambda r: r["ms_per_step"]))
     for key, rs in runs.items():
         print(f"  {key}: " + ", ".join(f"{r['ms_per_step']:.1f}" for r in rs) + " ms/step")
-    s1, d2, s1t2 = (sorted(runs[k], key=lambda r: r["ms_per_step"])[a.repeat // 2]
-                    for k in ("s1", "d2", "s1t2"))  # fmt: skip
+    s1, d2, s1t2, pair = (sorted(runs[k], key=lambda r: r["ms_per_step"])[a.repeat // 2]
+                          for k in ("s1", "d2", "s1t2", "pair"))  # fmt: skip
     print(f"particles: {s1['particles']:,}")
     rows = [("1 rank x 1 thread (serial solver)", s1), ("2 ranks x 1 thread", d2),
-            ("1 rank x 2 threads (serial solver)", s1t2)]  # fmt: skip
+            ("1 rank x 2 threads (serial solver)", s1t2),
+            ("two serial runs at once (the slower)", pair)]  # fmt: skip
     for name, r in rows:
         print(f"  {name:38s} {r['ms_per_step']:8.1f} ms/step (median)")
     sp = s1["ms_per_step"] / d2["ms_per_step"]
     print(f"speed-up 1 -> 2 ranks at 1 thread each: {sp:.2f} (goal >= 1.8)")
+    ceiling = 2.0 * s1["ms_per_step"] / pair["ms_per_step"]
+    print(f"this machine's ceiling (2 x serial / the slower of two serial runs at once): "
+          f"{ceiling:.2f}; the 2-rank speed-up is {100 * sp / ceiling:.0f} % of it")  # fmt: skip
     print(
         f"2 ranks x 1 thread against 1 rank x 2 threads: {s1t2['ms_per_step'] / d2['ms_per_step']:.2f}"
     )
     print(f"communication share of a step (slowest rank, waiting included): "
           f"{100 * d2['comm_share']:.1f} %")  # fmt: skip
-    print("compute per rank (search + rates + leap-frog): "
+    print("compute per rank (search + rates + leap-frog, the halo exchange's waits left out): "
           + ", ".join(f"{c:.1f}" for c in d2["compute_ms_per_rank"])
           + f" ms/step; fluid particles per rank {d2['fluid_particles_per_rank']} "
           f"(boundary weight {a.boundary_weight})")  # fmt: skip
