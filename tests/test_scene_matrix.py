@@ -18,6 +18,7 @@ import pytest
 
 import fsi
 from fsi import scenes
+from fsi.output import axis_label
 from fsi.runner import run
 
 #: scene -> overrides for a tiny run (seconds). Extend this table for new scenes.
@@ -111,6 +112,9 @@ def test_scene_runs_end_to_end(name, variant, tmp_path):
                 assert math.isfinite(v) or key in NAN_OK.get(name, set()), (key, val)
     for col, arr in res.history.items():
         assert np.all(np.isfinite(np.asarray(arr, dtype=float))), col
+    # every panel of history.png names its unit (the column's SI suffix, fsi.output.axis_label)
+    for col in scene.plot_columns:
+        assert col in res.history and axis_label(col).endswith("]"), (col, axis_label(col))
     fluid = scene.fluid
     if fluid is not None:
         s = fluid.state

@@ -158,7 +158,7 @@ def build(values: dict) -> Scene:
 
     def results(history: dict, scene: Scene) -> dict:
         tt = np.asarray(history["t"], dtype=float)
-        w = np.asarray(history["deflection_mid"], dtype=float)
+        w = np.asarray(history["deflection_mid_m"], dtype=float)
         sel = tt >= tt[-1] - 0.2 * (tt[-1] - tt[0]) if tt.size else np.zeros(0, dtype=bool)
         settled = float(np.mean(w[sel])) if np.any(sel) else float("nan")
         spread = float(np.max(w[sel]) - np.min(w[sel])) if np.any(sel) else float("nan")
@@ -189,13 +189,13 @@ def build(values: dict) -> Scene:
         dt_scale=v["dt_scale"],
         solid=solid,
         external_forces=external_forces,
-        gauges=[Gauge(columns=["deflection_mid"], sample=sample)],
+        gauges=[Gauge(columns=["deflection_mid_m"], sample=sample)],
         results=results,
-        plot_columns=["deflection_mid"],
+        plot_columns=["deflection_mid_m"],
         references=[
-            Reference(column="deflection_mid", label="plate theory", values=w_theory),
+            Reference(column="deflection_mid_m", label="plate theory", values=w_theory),
             Reference(
-                column="deflection_mid", label="plate theory + shear (Timoshenko)", values=w_shear
+                column="deflection_mid_m", label="plate theory + shear (Timoshenko)", values=w_shear
             ),
         ],
         field_interval=v["field_interval"],
