@@ -220,6 +220,15 @@ def test_moving_column_sections(section, D, A):
     assert 0.5 * (xn[:, 0].min() + xn[:, 0].max()) == pytest.approx(0.2)
     note = next(n for n in sc.notes if n.startswith("section"))
     assert f"D = {D:.4g} m" in note and f"A = {A:.4g} m^2" in note
+    # history.png's force panel carries eq 39 with eta = 0 from the prescribed motion: at the
+    # top speed (a = 0) by hand -h 1/2 rho C_D D U^2, C_D of Tables 8-9
+    ref = next(r for r in sc.references if r.column == "fx_N")
+    c_d = {"hollow-cylinder": 1.2, "square": 1.6, "diamond": 1.5}[section]
+    v = sc.params
+    steady = ref.t > v["ramp_end"] + 1e-9
+    hand = -v["water_depth"] * 0.5 * 1000.0 * c_d * D * v["top_speed"] ** 2
+    np.testing.assert_allclose(ref.values[steady], hand, rtol=1e-9)
+    assert np.all(ref.values[ref.t < v["rest_time"]] == 0.0)
 
 
 @pytest.mark.parametrize(

@@ -281,6 +281,15 @@ def build(values: dict, solid=None) -> Scene:
     def plots(hist, res, out_dir):
         return plot_forces(hist, res, v, c_d, c_m, width, area, out_dir)
 
+    # eq 39 with eta = 0 needs only the prescribed motion: drawn on history.png's force panel
+    # (forces.png adds the curves with the measured eta)
+    t_m = np.linspace(0.0, v["t_end"], 1001)
+    u_m, a_m, _ = velocity_profile(t_m, rest, ramp_end, speed)
+    m_0 = forces.morison_force(
+        u_m, a_m, np.zeros_like(t_m), depth=h, width=width, area=area, c_d=c_d, c_m=c_m,
+        rho=v["rho0"],
+    )  # fmt: skip
+
     n_fl = int(np.count_nonzero(state.kind == 0))
     notes = [
         f"sound speed C = {c:.4g} m/s ({'auto: (U + sqrt(g h)) x speed_factor' if v['sound_speed'] == 0 else 'set'}); "
@@ -305,7 +314,10 @@ def build(values: dict, solid=None) -> Scene:
         gauges=gauges,
         results=results,
         plot_columns=["fx_N", "eta_m", "u_column_m_s"],
-        references=[Reference("u_column_m_s", "top speed", speed)],
+        references=[
+            Reference("fx_N", "Morison eq 39, eta = 0 (the prescribed motion)", m_0, t=t_m),
+            Reference("u_column_m_s", "top speed", speed),
+        ],
         field_interval=v["field_interval"],
         history_interval=v["history_interval"],
         notes=notes,
