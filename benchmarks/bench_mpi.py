@@ -28,7 +28,7 @@ the second busy core.
 Usage::
 
     .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3]
-    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60]
+    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile]
 
 Run it on an otherwise idle machine: the figures are ratios measured in one run.
 """
@@ -44,6 +44,7 @@ import sys
 import time
 
 import numpy as np
+from numba import njit
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -105,46 +106,75 @@ def worker(args) -> None:
         print("RESULT " + json.dumps(out), flush=True)
 
 
+@njit(cache=True)
+def _pairs_in_cells(x, kind, n_own, s2, cell, counts, order, start):
+    """(pairs, halo-halo pairs) of x (N, 3) closer than sqrt(s2), wall-wall left out, over
+    a cell list of side sqrt(s2) (cell (N, 3) int, counts (3,), order, start)."""
+    tot = 0
+    hh = 0
+    for i in range(x.shape[0]):
+        for dz in range(-1, 2):
+            z = cell[i, 2] + dz
+            if z < 0 or z >= counts[2]:
+                continue
+            for dy in range(-1, 2):
+                y = cell[i, 1] + dy
+                if y < 0 or y >= counts[1]:
+                    continue
+                for dx in range(-1, 2):
+                    xx = cell[i, 0] + dx
+                    if xx < 0 or xx >= counts[0]:
+                        continue
+                    k = xx + counts[0] * (y + counts[1] * z)
+                    for q in range(start[k], start[k + 1]):
+                        j = order[q]
+                        if j <= i or (kind[i] != 0 and kind[j] != 0):
+                            continue
+                        d = x[i] - x[j]
+                        if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < s2:
+                            tot += 1
+                            if i >= n_own and j >= n_own:
+                                hh += 1
+    return tot, hh
+
+
 def _count_pairs(x, kind, n_own, support):
     """(pairs, halo-halo pairs) within ``support`` of positions x (N, 3), wall-wall pairs
-    left out as the rates do; entries >= n_own are halo. A plain cell-list loop."""
-    from numba import njit
-
-    @njit(cache=False)
-    def count(x, kind, n_own, s2, cell, counts, order, start):
-        tot = 0
-        hh = 0
-        for i in range(x.shape[0]):
-            for dz in range(-1, 2):
-                z = cell[i, 2] + dz
-                if z < 0 or z >= counts[2]:
-                    continue
-                for dy in range(-1, 2):
-                    y = cell[i, 1] + dy
-                    if y < 0 or y >= counts[1]:
-                        continue
-                    for dx in range(-1, 2):
-                        xx = cell[i, 0] + dx
-                        if xx < 0 or xx >= counts[0]:
-                            continue
-                        k = xx + counts[0] * (y + counts[1] * z)
-                        for q in range(start[k], start[k + 1]):
-                            j = order[q]
-                            if j <= i or (kind[i] != 0 and kind[j] != 0):
-                                continue
-                            d = x[i] - x[j]
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < s2:
-                                tot += 1
-                                if i >= n_own and j >= n_own:
-                                    hh += 1
-        return tot, hh
-
+    left out as the rates do; entries >= n_own are halo. A plain cell-list loop, independent
+    of the rates' search."""
     cell = ((x - x.min(axis=0)) / support).astype(np.int64)
     counts = cell.max(axis=0) + 1
     key = cell[:, 0] + counts[0] * (cell[:, 1] + counts[1] * cell[:, 2])
     order = np.argsort(key, kind="stable")
     start = np.searchsorted(key[order], np.arange(counts.prod() + 1))
-    return count(x, kind, n_own, support * support, cell, counts, order, start)
+    return _pairs_in_cells(x, kind, n_own, support * support, cell, counts, order, start)
+
+
+def _profile(solvers, steps: int, names) -> None:
+    """Self time per function (cProfile), ms a step, of each solver stepped in turn."""
+    import cProfile
+    import pstats
+
+    profs = [cProfile.Profile() for _ in solvers]
+    for _ in range(steps):
+        for p, f in zip(profs, solvers, strict=True):
+            p.enable()
+            f.step()
+            p.disable()
+    tabs = []
+    for p in profs:
+        tab = {}
+        for (fn, line, name), (_, _, tt, _, _) in pstats.Stats(p).stats.items():
+            tab[f"{pathlib.Path(fn).name}:{line}({name})"] = 1e3 * tt / steps
+        tabs.append(tab)
+    keys = sorted(set().union(*tabs), key=lambda k: -sum(t.get(k, 0.0) for t in tabs))[:10]
+    print(f"  cProfile self time, ms a step ({steps} steps each, interleaved):")
+    print(f"    {'function':48s} " + " ".join(f"{n:>8s}" for n in names) + "  ranks - serial")
+    for k in keys:
+        v = [t.get(k, 0.0) for t in tabs]
+        print(
+            f"    {k[:48]:48s} " + " ".join(f"{x:8.2f}" for x in v) + f"  {sum(v[1:]) - v[0]:+8.2f}"
+        )
 
 
 def alone(a) -> None:
@@ -152,7 +182,7 @@ def alone(a) -> None:
     import dataclasses
 
     import fsi.api as api
-    from fluid_sph.distributed import HaloBatch, _subset
+    from fluid_sph.distributed import HaloBatch, _subset, balanced_cuts
     from fluid_sph.solver import FluidSolver
     from fsi.dryrun import cpu_model
 
@@ -160,12 +190,9 @@ def alone(a) -> None:
     full = api.build_scene("dam-break", dim=3, dp=a.dp, t_end=10.0).fluid
     full.update_eos()
     s, support = full.state, full.cfg.support
-    # the 2-rank cut of DistributedFluid: the weighted median along x (to one particle
-    # here, to one histogram bin there)
+    # the cut DistributedFluid takes on 2 ranks (the same histogram, without the reductions)
     w = np.where(s.kind == 0, 1.0, a.boundary_weight)
-    o = np.argsort(s.x[:, 0], kind="stable")
-    cum = np.cumsum(w[o])
-    cut = s.x[o[np.searchsorted(cum, cum[-1] / 2)], 0]
+    (cut,) = balanced_cuts(None, s.x[:, 0], weight=w, ranks=2)
     ax = s.x[:, 0]
     ranks = []
     for lo, hi in ((-np.inf, cut), (cut, np.inf)):
@@ -209,14 +236,21 @@ def alone(a) -> None:
         se, r0, r1 = (np.percentile(m, q) for m in ms)
         print(f"  p{q} of {a.steps} steps: serial {se:.1f} ms, rank 0 alone {r0:.1f} ms, rank 1 "
               f"alone {r1:.1f} ms: the ranks' work is {(r0 + r1) / se:.3f} x the serial's")  # fmt: skip
+    if a.profile:
+        _profile(solvers, a.steps, ("serial", "rank 0", "rank 1"))
 
 
-def launch(ranks: int, threads: int, mode: str, a) -> dict:
+def _command(ranks: int, threads: int, mode: str, a) -> tuple[list[str], dict]:
+    """The mpiexec command line of one worker launch and its environment."""
     exe = pathlib.Path(sys.executable).with_name("mpiexec")
     cmd = [str(exe), "-n", str(ranks), sys.executable, __file__, "--worker", "--mode", mode,
            "--threads", str(threads), "--dp", str(a.dp), "--steps", str(a.steps),
            "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight)]  # fmt: skip
-    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+    return cmd, dict(os.environ, NUMBA_NUM_THREADS=str(threads))
+
+
+def launch(ranks: int, threads: int, mode: str, a) -> dict:
+    cmd, env = _command(ranks, threads, mode, a)
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
     return _result(cmd, r.stdout, r.stderr)
 
@@ -230,11 +264,7 @@ def _result(cmd, stdout: str, stderr: str) -> dict:
 
 def launch_pair(a) -> list[dict]:
     """Two serial 1-thread runs of the whole problem at the same time (the ceiling)."""
-    exe = pathlib.Path(sys.executable).with_name("mpiexec")
-    cmd = [str(exe), "-n", "1", sys.executable, __file__, "--worker", "--mode", "serial",
-           "--threads", "1", "--dp", str(a.dp), "--steps", str(a.steps),
-           "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight)]  # fmt: skip
-    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    cmd, env = _command(1, 1, "serial", a)
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               env=env, cwd=ROOT) for _ in range(2)]  # fmt: skip
     return [_result(cmd, *p.communicate()) for p in procs]
@@ -250,6 +280,8 @@ def main() -> None:
                     help="balance weight of a boundary particle (default the module's)")  # fmt: skip
     ap.add_argument("--alone", action="store_true",
                     help="the ranks' work in one process: pair counts, each rank timed alone")  # fmt: skip
+    ap.add_argument("--profile", action="store_true",
+                    help="with --alone: cProfile self times of the serial and each rank's step")  # fmt: skip
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--mode", default="serial", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -258,6 +290,8 @@ def main() -> None:
         from fluid_sph.distributed import BOUNDARY_WEIGHT
 
         a.boundary_weight = BOUNDARY_WEIGHT
+    if a.profile and not a.alone:
+        ap.error("--profile = True needs --alone (it profiles the ranks' solvers in one process)")
     if a.worker:
         worker(a)
         return

@@ -109,7 +109,9 @@ class HaloBatch:
         return int(self.x.shape[0])
 
 
-def balanced_cuts(comm, coord: np.ndarray, bins: int = 8192, weight=None) -> np.ndarray:
+def balanced_cuts(
+    comm, coord: np.ndarray, bins: int = 8192, weight=None, ranks: int | None = None
+) -> np.ndarray:
     """Interior cuts (R - 1,) along an axis that split the particles into R equal slabs.
 
     Quantiles of a global histogram of ``coord`` over [global min, global max] (one
@@ -117,21 +119,35 @@ def balanced_cuts(comm, coord: np.ndarray, bins: int = 8192, weight=None) -> np.
     cuts[r - 1] <= coord < cuts[r], 1 / R of the total weight to within one bin.
 
     Args:
-        comm: mpi4py communicator (R ranks). coord: (n,) this rank's coordinates, m.
+        comm: mpi4py communicator (R ranks), or None: ``coord`` holds every particle (one
+            process, no reductions) and ``ranks`` gives R (the cuts R ranks would take,
+            e.g. for ``benchmarks/bench_mpi.py --alone``).
+        coord: (n,) this rank's coordinates, m.
         bins: histogram bins (> 0). weight: (n,) each particle's cost (None: 1 each).
+        ranks: R when comm is None (>= 1).
     """
-    from mpi4py import MPI
+    if comm is None:
+        if ranks is None or int(ranks) < 1:
+            raise ValueError(f"balanced_cuts: ranks = {ranks!r} must be >= 1 without a comm")
+        size = int(ranks)
+        lo = float(coord.min()) if coord.size else np.inf
+        hi = float(coord.max()) if coord.size else -np.inf
+    else:
+        from mpi4py import MPI
 
-    size = comm.size
-    lo = comm.allreduce(float(coord.min()) if coord.size else np.inf, op=MPI.MIN)
-    hi = comm.allreduce(float(coord.max()) if coord.size else -np.inf, op=MPI.MAX)
+        size = comm.size
+        lo = comm.allreduce(float(coord.min()) if coord.size else np.inf, op=MPI.MIN)
+        hi = comm.allreduce(float(coord.max()) if coord.size else -np.inf, op=MPI.MAX)
     if size == 1 or not np.isfinite(lo):
         return np.zeros(0)
     hi = hi + 1e-9 * max(1.0, abs(hi))
     counts = np.histogram(coord, bins=bins, range=(lo, hi), weights=weight)[0]
     counts = np.ascontiguousarray(counts, dtype=np.float64)
-    total = np.empty_like(counts)
-    comm.Allreduce(counts, total, op=MPI.SUM)
+    if comm is None:
+        total = counts
+    else:
+        total = np.empty_like(counts)
+        comm.Allreduce(counts, total, op=MPI.SUM)
     cum = np.cumsum(total)
     edges = np.linspace(lo, hi, bins + 1)
     n = cum[-1]

@@ -178,12 +178,32 @@ def test_cuts_balance_the_cost(dim, dp):
     assert load.max() / load.mean() - 1.0 <= dist.rebalance_threshold
 
 
+@pytest.mark.mpi
+def test_cuts_without_a_comm_are_those_of_the_ranks():
+    # bench_mpi.py --alone splits the whole set in one process: balanced_cuts(None, all,
+    # ranks=R) must give the cuts R ranks holding shares of it compute together
+    world = _world()
+    rng = np.random.default_rng(7)
+    coord = rng.uniform(0.0, 1.6, 20_000)
+    weight = np.where(rng.random(coord.size) < 0.4, 1.0, 0.45)
+    share = slice(world.rank, None, world.size)
+    got = balanced_cuts(world, coord[share], weight=weight[share])
+    ref = balanced_cuts(None, coord, weight=weight, ranks=world.size)
+    np.testing.assert_array_equal(got, ref)
+    assert got.shape == (world.size - 1,)
+
+
 def test_slab_owner_and_bounds():
     """On one rank the cuts are empty; the slab owner follows the cuts (serial check of the
     pieces the mpi tests rely on)."""
     from mpi4py import MPI
 
     assert balanced_cuts(MPI.COMM_SELF, np.linspace(0, 1, 100)).size == 0
+    # without a comm: R given, and uniform weights cut at the median to within one bin
+    c = balanced_cuts(None, np.linspace(0, 1, 10_001), bins=1000, ranks=2)
+    assert c.shape == (1,) and abs(c[0] - 0.5) <= 1.0 / 1000
+    with pytest.raises(ValueError, match="ranks"):
+        balanced_cuts(None, np.linspace(0, 1, 100))
     d = SlabDecomposition(0, np.array([0.25, 0.5]))
     x = np.array([[0.0, 0.0], [0.25, 0.0], [0.49, 0.0], [0.7, 0.0]])
     assert d.owner(x).tolist() == [0, 1, 1, 2]
@@ -217,7 +237,7 @@ def test_two_ranks():
     from _mpi import run_marked_mpi
 
     r = run_marked_mpi(__file__, timeout=600)
-    assert "9 passed" in r.stdout
+    assert "10 passed" in r.stdout
 
 
 # ----------------------------------------------------- fsi run under mpiexec -n 2 (the CLI)
