@@ -591,6 +591,65 @@ def _pending_row(plan, i, folder, status):
     )  # fmt: skip
 
 
+def run_fraction(folder: pathlib.Path, t_end: float) -> float | None:
+    """How far a running run has got: the last ``t`` of its ``history.csv`` over ``t_end``.
+
+    The history is flushed row by row as the run writes it, so the last complete line is the
+    run's simulated time now. None while there is no row yet (the run is building or
+    compiling) or the file cannot be read.
+    """
+    text = _tail(folder / "history.csv", 2000)
+    lines = text.splitlines()
+    if text and not text.endswith("\n"):
+        lines = lines[:-1]  # a line being written
+    for line in reversed(lines):
+        try:
+            t = float(line.split(",", 1)[0])
+        except ValueError:
+            return None  # the header: no row yet
+        return min(max(t / t_end, 0.0), 1.0) if t_end > 0 else None
+    return None
+
+
+def sweep_eta(
+    running: Sequence[tuple[float, float | None]],
+    queued: int,
+    jobs: int,
+    finished_walls: Sequence[float],
+) -> float | None:
+    """Seconds until the sweep ends, from the runs' own progress.
+
+    A running run that has got a fraction f of its simulated time in e seconds needs about
+    e (1 - f) / f more (the dam break's steps are not all equal, so this is an estimate). A
+    queued run costs the mean wall time of the runs this sweep finished, or, before any has,
+    the mean projected total of the running ones. The remaining work is spread over ``jobs``
+    slots, and the sweep cannot end before its longest running run does.
+
+    Args:
+        running: (elapsed s, fraction done or None) of each running run.
+        queued: runs not started yet. jobs: runs at a time.
+        finished_walls: wall times (s) of the runs finished in this sweep.
+
+    Returns:
+        The estimate in s, or None when nothing has measured a cost yet.
+    """
+    projected = [e / f for e, f in running if f is not None and f >= 0.01]
+    if finished_walls:
+        mean = sum(finished_walls) / len(finished_walls)
+    elif projected:
+        mean = sum(projected) / len(projected)
+    else:
+        return None if (running or queued) else 0.0
+    left = []
+    for e, f in running:
+        if f is not None and f >= 0.01:
+            left.append(e * (1.0 - f) / f)
+        else:
+            left.append(max(mean - e, 0.0))
+    total = sum(left) + queued * mean
+    return max(max(left, default=0.0), total / max(jobs, 1))
+
+
 def _hms(s: float) -> str:
     s = max(0, int(round(s)))
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
@@ -610,19 +669,24 @@ class _Progress:
         except (AttributeError, ValueError):
             self.tty = False
 
-    def show(self, rows, running: int, finished_now: int, left: int, force: bool) -> None:
+    def due(self, force: bool) -> bool:
+        """Whether a line is due now (cheap: the caller estimates the ETA only then)."""
         if self.stream is None:
-            return
+            return False
         now = time.monotonic()
         if not (force or self.tty or now - self.last >= self.interval_s):
+            return False
+        return not (self.tty and not force and now - self.last < 0.5)
+
+    def show(self, rows, running: int, eta_s: float | None, force: bool) -> None:
+        if not self.due(force):
             return
-        if self.tty and not force and now - self.last < 0.5:
-            return
+        now = time.monotonic()
         self.last = now
         st = [r["status"] for r in rows]
         done = sum(s in ("completed", "unstable", "failed") for s in st)
         el = now - self.t0
-        eta = "?" if finished_now == 0 else _hms(el / finished_now * left)
+        eta = "?" if eta_s is None else _hms(eta_s)
         line = (
             f"[sweep] {done}/{self.total} done ({st.count('completed')} completed, "
             f"{st.count('unstable')} unstable, {st.count('failed')} failed), {running} running, "
@@ -708,7 +772,8 @@ def run_sweep(
     outcome = SweepOutcome(rows=rows, skipped=len(folders) - len(todo))
     prog = _Progress(len(folders), progress)
     running: dict[int, tuple[subprocess.Popen, Any]] = {}
-    finished_now = 0
+    started: dict[int, float] = {}  # when each running run started (monotonic s)
+    walls: list[float] = []  # wall times of the runs finished in this sweep
     t0 = time.monotonic()
 
     def on_term(signum, frame):
@@ -722,7 +787,7 @@ def run_sweep(
     try:
         if after_each is not None:
             after_each(rows)
-        prog.show(rows, 0, 0, len(todo), True)
+        prog.show(rows, 0, None, True)
         queue = list(todo)
         while queue or running:
             while queue and len(running) < jobs:
@@ -737,6 +802,7 @@ def run_sweep(
                     start_new_session=True,  # Ctrl-C reaches the sweep, which ends them
                 )  # fmt: skip
                 running[i] = (p, log)
+                started[i] = time.monotonic()
                 rows[i] = _pending_row(plan, i, f, "running")
                 outcome.ran += 1
             time.sleep(poll_s)
@@ -748,11 +814,17 @@ def run_sweep(
                     folders[i], p.returncode, _tail(folders[i] / "sweep_child.log")
                 )
                 rows[i] = make_row(plan, i, folders[i], rec, False)
-                finished_now += 1
+                walls.append(time.monotonic() - started.pop(i))
             if ended and after_each is not None:
                 after_each(rows)
-            left = len(queue) + len(running)
-            prog.show(rows, len(running), finished_now, left, bool(ended))
+            if prog.due(bool(ended)):
+                now = time.monotonic()
+                progress_now = [
+                    (now - started[i], run_fraction(folders[i], plan.values[i].get("t_end", 0.0)))
+                    for i in running
+                ]
+                eta = sweep_eta(progress_now, len(queue), jobs, walls)
+                prog.show(rows, len(running), eta, bool(ended))
     except (KeyboardInterrupt, _Interrupt):
         outcome.interrupted = True
         for p, _ in running.values():
@@ -1187,6 +1259,7 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
     out = pathlib.Path(out)
     axes = list(meta["axes"])
     done = [r for r in rows if r["status"] == "completed"]
+    axis_text = parameter_labels(meta["scene"], axes)
     # a column that no completed run measured (e.g. region III of a run shorter than 2 s)
     # gets no panel of its own
     errs = [c for c in study_error_columns(rows) if any(_finite(r["errors"].get(c)) for r in done)]
@@ -1217,7 +1290,7 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
             elif values:
                 _scale(ax, "x", values)
             _scale(ax, "y", allv)
-            ax.set_xlabel(a)
+            ax.set_xlabel(axis_text[a])
             ax.set_ylabel(f"|{c}|")
             ax.grid(True, alpha=0.3)
             if len(ax.get_legend_handles_labels()[0]) > 1:
@@ -1271,7 +1344,7 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
         fig.savefig(p, dpi=110)
         written.append(p)
     if meta.get("map_axes"):
-        written.append(_plot_map(out, meta, rows))
+        written.append(_plot_map(out, meta, rows, axis_text))
     return written
 
 
@@ -1279,7 +1352,23 @@ def write_plots(out: str | os.PathLike, meta: dict, rows: Sequence[dict]) -> lis
 _STOP_COLOURS = ("C3", "C1", "C0", "C4", "C5", "C6", "C7", "C8", "C9")
 
 
-def _plot_map(out: pathlib.Path, meta: dict, rows: Sequence[dict]) -> pathlib.Path:
+def parameter_labels(scene: str, names: Sequence[str]) -> dict[str, str]:
+    """Axis labels for sweep axes: the parameter's name and its unit from the scene's table.
+
+    Example: ``parameter_labels("hydrostatic-tank", ["sound_speed", "eos"])`` gives
+    ``{"sound_speed": "sound_speed [m/s]", "eos": "eos"}`` (no unit for a dimensionless or
+    categorical parameter, or for a scene that is not installed).
+    """
+    try:
+        units = {p.name: p.unit for p in scenes.get(scene).PARAMS}
+    except (ValueError, ImportError):
+        units = {}
+    return {n: f"{n} [{units[n]}]" if units.get(n, "-") not in ("-", "") else n for n in names}
+
+
+def _plot_map(
+    out: pathlib.Path, meta: dict, rows: Sequence[dict], axis_text: dict[str, str]
+) -> pathlib.Path:
     x_ax, *rest = meta["map_axes"]
     y_ax = rest[0] if rest else None
     xs = meta["axes"][x_ax]
@@ -1313,10 +1402,10 @@ def _plot_map(out: pathlib.Path, meta: dict, rows: Sequence[dict]) -> pathlib.Pa
                        label=None if label in seen else label)  # fmt: skip
             seen.add(label)
     ax.set_xticks(range(len(xs)), [format_value(v) for v in xs])
-    ax.set_xlabel(x_ax)
+    ax.set_xlabel(axis_text.get(x_ax, x_ax))
     if y_ax:
         ax.set_yticks(range(len(ys)), [format_value(v) for v in ys])
-        ax.set_ylabel(y_ax)
+        ax.set_ylabel(axis_text.get(y_ax, y_ax))
     else:
         ax.set_yticks([])
     ax.margins(0.15)

@@ -323,6 +323,18 @@ def test_tables_csv_md_json_and_plots(tmp_path):
     assert all(p.stat().st_size > 5000 for p in pngs)  # a drawn figure, not an empty file
 
 
+def test_plot_axes_name_the_parameters_units():
+    """The sweep's plots label an axis with the scene's unit for it (none for a dimensionless
+    or categorical parameter), so a map over sound speed and dp reads at a glance."""
+    labels = sweep.parameter_labels("hydrostatic-tank", ["sound_speed", "dp", "eos", "h_factor"])
+    assert labels == {
+        "sound_speed": "sound_speed [m/s]",
+        "dp": "dp [m]",
+        "eos": "eos",
+        "h_factor": "h_factor",
+    }
+
+
 def test_cli_advise_reads_a_sweep_folder(tmp_path, capsys):
     plan, rows = _rows([(0.04, "completed", 0.12, 1.0), (0.02, "completed", 0.03, 4.0)])
     sweep.write_tables(tmp_path, plan.meta(), rows)
@@ -453,3 +465,27 @@ def test_an_error_no_run_measured_gets_no_panel(tmp_path):
     assert [p.name for p in with_nan] == [p.name for p in plain]
     for a, b in zip(plain, with_nan, strict=True):
         assert _png_height(b) == _png_height(a), b.name
+
+
+def test_eta_counts_the_running_runs_progress_not_the_mean_of_the_finished():
+    """The sweep's ETA: a running run at fraction f after e s needs e (1 - f) / f more; a
+    queued run costs the mean of the finished ones. The case that the old rule (elapsed /
+    finished x left) got wrong: eleven 10 s runs done, the last one (water's sound speed,
+    30-70 times the steps) 10 % through after 100 s: 900 s left, not about 9 s."""
+    assert sweep.sweep_eta([(100.0, 0.1)], 0, 2, [10.0] * 11) == pytest.approx(900.0)
+    assert sweep.sweep_eta([(10.0, 0.25)], 0, 1, []) == pytest.approx(30.0)
+    # a run with no row yet is charged the mean less what it has spent; the rest is shared
+    # over the jobs, and the sweep cannot end before its longest running run
+    eta = sweep.sweep_eta([(5.0, None)], 3, 2, [10.0, 20.0])
+    assert eta == pytest.approx((10.0 + 3 * 15.0) / 2)
+    assert sweep.sweep_eta([(5.0, None)], 2, 1, []) is None  # nothing measured yet
+    assert sweep.sweep_eta([], 0, 1, [3.0]) == 0.0
+
+
+def test_run_fraction_reads_the_last_complete_history_row(tmp_path):
+    assert sweep.run_fraction(tmp_path, 2.0) is None  # no history yet
+    h = tmp_path / "history.csv"
+    h.write_text("t,step,fx_N\n")
+    assert sweep.run_fraction(tmp_path, 2.0) is None  # header only
+    h.write_text("t,step,fx_N\n0.0,0,0.0\n0.5,10,1.0\n0.52,1")  # the last line half written
+    assert sweep.run_fraction(tmp_path, 2.0) == pytest.approx(0.25)
