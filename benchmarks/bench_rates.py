@@ -424,24 +424,41 @@ def eos_timing(state, cfg, repeat: int):
 
 
 def real_run() -> None:
-    """fsi's 3D dam break at dp 0.012 m for 0.02 s through the runner (compiled first)."""
+    """fsi's 3D dam break at dp 0.012 m for 0.02 s through the runner (compiled first), with
+    all threads and then with one: the time per step, the CPUs kept busy and the speed-up.
+
+    CPUs busy alone overstates the use of the cores: OpenMP threads that wait at the end of a
+    parallel loop spin, and spinning counts as busy. The speed-up over one thread is the
+    figure that says how much of the second core the step gets (this VM's ceiling, two
+    serial processes side by side, is about 1.84: benchmarks/bench_mpi.py).
+    """
+    import numba
+
     from fsi import runner
     from fsi.api import build_scene
 
-    sc = build_scene("dam-break", dim=3, dp=0.012, t_end=0.02, snapshot_times="none",
-                     field_interval=0.0)  # fmt: skip
-    sc.fluid.step()  # compiles the kernels outside the timing
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    runner.run(sc, None, progress=False)
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
-    steps = sc.fluid.step_count - 1
-    print(
-        f"real run (fsi dam-break, 3D, dp 0.012 m, {sc.fluid.state.n} particles, {steps} "
-        f"steps): {wall / steps * 1e3:.1f} ms/step, {cpu / wall:.2f} CPUs busy (goal >= 1.8 "
-        f"of 2), {sc.fluid._threads} Numba thread(s)"
-    )
+    times = {}
+    for threads in (numba.config.NUMBA_NUM_THREADS, 1):
+        numba.set_num_threads(threads)
+        sc = build_scene("dam-break", dim=3, dp=0.012, t_end=0.02, snapshot_times="none",
+                         field_interval=0.0)  # fmt: skip
+        sc.fluid._threads = threads
+        sc.fluid.step()  # compiles the kernels outside the timing
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        runner.run(sc, None, progress=False)
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+        steps = sc.fluid.step_count - 1
+        times[threads] = wall / steps
+        print(
+            f"real run (fsi dam-break, 3D, dp 0.012 m, {sc.fluid.state.n} particles, {steps} "
+            f"steps): {wall / steps * 1e3:.1f} ms/step, {cpu / wall:.2f} CPUs busy (goal >= 1.8 "
+            f"of 2), {threads} Numba thread(s)"
+        )
+    n = max(times)
+    if n > 1:
+        print(f"real run: speed-up of {n} threads over 1: {times[1] / times[n]:.2f}")
 
 
 def curve(sizes, a, threads: int) -> None:

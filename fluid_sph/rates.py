@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from numba import literally, njit, prange, uint64
 
@@ -402,6 +403,19 @@ def _cell_of(xi, yi, zi, origin, inv, counts, dim):
 
 
 @njit(cache=True)
+def _tile(t, p_out, p_in, ni, c_inner, reach, dim, nzc, ny):
+    """Cell rows [za, zb) x [ya, yb) of task t in the colour (p_out, p_in) of _rates_pairs."""
+    so = p_out + 2 * (t // ni)
+    si = p_in + c_inner * (t % ni)
+    if dim == 3:
+        za = so * reach
+        ya = si * reach
+        return za, min(za + reach, nzc), ya, min(ya + reach, ny)
+    ya = so * reach
+    return 0, 1, ya, min(ya + reach, ny)
+
+
+@njit(cache=True)
 def _gap(d, c, f, cell, eps):
     """Distance (m) along one axis from a particle at cell coordinate f (position over cell
     side) to the layer of cells c = its own + d; 0 for its own layer, less a rounding margin."""
@@ -412,14 +426,51 @@ def _gap(d, c, f, cell, eps):
     return 0.0
 
 
+@njit(cache=True)
+def split_by_load(load, parts):
+    """Bounds b (parts + 1,) of contiguous task ranges [b[k], b[k + 1]) with near-equal load.
+
+    A task goes to the earlier part when the middle of its load lies before that part's
+    share, so each part's load is within one task's load of sum(load) / parts. A prange over
+    the parts then splits the work evenly, where a prange over the tasks splits their count
+    (numba's OpenMP layer hands each thread an equal contiguous block of iterations).
+
+    Args:
+        load: (n,) each task's estimated work, >= 0. parts: number of ranges, >= 1.
+    """
+    n = load.shape[0]
+    b = np.empty(parts + 1, dtype=np.int64)
+    total = 0.0
+    for t in range(n):
+        total += load[t]
+    b[0] = 0
+    acc = 0.0
+    t = 0
+    for k in range(1, parts):
+        target = total * k / parts
+        while t < n and acc + 0.5 * load[t] < target:
+            acc += load[t]
+            t += 1
+        b[k] = t
+    b[parts] = n
+    return b
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
-                 kernel, s2, pc):  # fmt: skip
+                 kernel, s2, pc, parts):  # fmt: skip
     """The sums A of the packed particles in the symmetric form: each pair once, tiles in
-    colours (3D). s2: support^2, pc: the pair constants of _pair_constants.
+    colours (3D). s2: support^2, pc: the pair constants of _pair_constants, parts: the
+    threads (numba.get_num_threads() of the caller: read inside, it keeps the kernel out of
+    Numba's cache).
 
     Pairs of two inactive entries (halo or symmetry images, whose rates are not written)
-    are skipped: on two ranks of a 3D dam break they were 7.6 % of all pairs."""
+    are skipped: on two ranks of a 3D dam break they were 7.6 % of all pairs.
+
+    The tiles of a colour are shared over the threads by their entry counts
+    (:func:`split_by_load`), not by their number: a tank's tiles above the water hold only
+    wall particles, and an equal count of tiles per thread left the 3D dam break's step
+    1.2-1.3 times faster on two threads than on one."""
     inv = 1.0 / cell
     eps = 1e-7 * cell
     nz_reach = reach if dim == 3 else 0
@@ -435,93 +486,109 @@ def _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, count
         n_inner = 1
         c_inner = 1
     n_rows = (2 * reach + 1) * (2 * reach + 1)
+    # entries in each row of cells (z, y): the tiles' loads
+    row_n = np.empty((nzc, ny))
+    for zr in range(nzc):
+        for yr in range(ny):
+            row = nx * (yr + ny * zr)
+            row_n[zr, yr] = cell_start[row + nx] - cell_start[row]
     for colour in range(2 * c_inner):
         p_out = colour % 2
         p_in = colour // 2
         no = (n_outer - p_out + 1) // 2
         ni = (n_inner - p_in + c_inner - 1) // c_inner
-        for t in prange(no * ni):
-            so = p_out + 2 * (t // ni)
-            si = p_in + c_inner * (t % ni)
-            if dim == 3:
-                za = so * reach
-                zb = min(za + reach, nzc)
-                ya = si * reach
-                yb = min(ya + reach, ny)
-            else:
-                za = 0
-                zb = 1
-                ya = so * reach
-                yb = min(ya + reach, ny)
-            cap = _CAP0
-            buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
-            G = np.empty((_NR, cap))
-            T = np.empty((_NA, cap))
-            w = np.empty(_NA)  # scratch for the j-side weights of _scatter
-            row_lo = np.empty(n_rows, dtype=np.uint64)
-            row_hi = np.empty(n_rows, dtype=np.uint64)
+        load = np.zeros(no * ni)
+        for t in range(no * ni):
+            za, zb, ya, yb = _tile(t, p_out, p_in, ni, c_inner, reach, dim, nzc, ny)
             for zr in range(za, zb):
                 for yr in range(ya, yb):
-                    row = nx * (yr + ny * zr)
-                    for i in range(cell_start[row], cell_start[row + nx]):
-                        xi = X[i]
-                        yi = Y[i]
-                        zi = Z[i]
-                        fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
-                        x0 = max(cx - reach, 0)
-                        x1 = min(cx + reach, nx - 1)
-                        # the half-shell rows: their ranges first, then the scan
-                        nr = 0
-                        total = uint64(0)
-                        for dz in range(0, nz_reach + 1):
-                            z = cz + dz
-                            if z >= nzc:
-                                continue
-                            # distance from x_i to the plane of cells z (0 for its own)
-                            tz = _gap(dz, z, fz, cell, eps)
-                            for dy in range(-reach if dz > 0 else 0, reach + 1):
-                                y = cy + dy
-                                if y < 0 or y >= ny:
+                    load[t] += row_n[zr, yr]
+        bounds = split_by_load(load, parts)
+        for k in prange(parts):
+            for t in range(bounds[k], bounds[k + 1]):
+                so = p_out + 2 * (t // ni)
+                si = p_in + c_inner * (t % ni)
+                if dim == 3:
+                    za = so * reach
+                    zb = min(za + reach, nzc)
+                    ya = si * reach
+                    yb = min(ya + reach, ny)
+                else:
+                    za = 0
+                    zb = 1
+                    ya = so * reach
+                    yb = min(ya + reach, ny)
+                # fresh per tile, as small as they start: a tile that grew them for a dense
+                # cluster does not leave the next tiles with rows far apart
+                cap = _CAP0
+                buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
+                G = np.empty((_NR, cap))
+                T = np.empty((_NA, cap))
+                w = np.empty(_NA)  # scratch for the j-side weights of _scatter
+                row_lo = np.empty(n_rows, dtype=np.uint64)
+                row_hi = np.empty(n_rows, dtype=np.uint64)
+                for zr in range(za, zb):
+                    for yr in range(ya, yb):
+                        row = nx * (yr + ny * zr)
+                        for i in range(cell_start[row], cell_start[row + nx]):
+                            xi = X[i]
+                            yi = Y[i]
+                            zi = Z[i]
+                            fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
+                            x0 = max(cx - reach, 0)
+                            x1 = min(cx + reach, nx - 1)
+                            # the half-shell rows: their ranges first, then the scan
+                            nr = 0
+                            total = uint64(0)
+                            for dz in range(0, nz_reach + 1):
+                                z = cz + dz
+                                if z >= nzc:
                                     continue
-                                ty = _gap(dy, y, fy, cell, eps)
-                                if ty * ty + tz * tz >= s2:  # the row is beyond the support
-                                    continue
-                                base = nx * (y + ny * z)
-                                lo = uint64(cell_start[base + x0])
-                                hi = uint64(cell_start[base + x1 + 1])
-                                if dy == 0 and dz == 0:  # own row: the entries after i
-                                    lo = uint64(i + 1)
-                                if hi > lo:
-                                    row_lo[nr] = lo
-                                    row_hi[nr] = hi
-                                    nr += 1
-                                    total += hi - lo
-                        if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
-                            cap = 2 * total + 75
-                            buf = np.empty(cap + 8, dtype=np.uint64)
-                            G = np.empty((_NR, cap))
-                            T = np.empty((_NA, cap))
-                        wall_i = not FL[i]
-                        passive = not active[i]
-                        m = uint64(0)
-                        for r in range(nr):
-                            m = _scan(
+                                # distance from x_i to the plane of cells z (0 for its own)
+                                tz = _gap(dz, z, fz, cell, eps)
+                                for dy in range(-reach if dz > 0 else 0, reach + 1):
+                                    y = cy + dy
+                                    if y < 0 or y >= ny:
+                                        continue
+                                    ty = _gap(dy, y, fy, cell, eps)
+                                    if ty * ty + tz * tz >= s2:  # the row is beyond the support
+                                        continue
+                                    base = nx * (y + ny * z)
+                                    lo = uint64(cell_start[base + x0])
+                                    hi = uint64(cell_start[base + x1 + 1])
+                                    if dy == 0 and dz == 0:  # own row: the entries after i
+                                        lo = uint64(i + 1)
+                                    if hi > lo:
+                                        row_lo[nr] = lo
+                                        row_hi[nr] = hi
+                                        nr += 1
+                                        total += hi - lo
+                            if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
+                                cap = 2 * total + 75
+                                buf = np.empty(cap + 8, dtype=np.uint64)
+                                G = np.empty((_NR, cap))
+                                T = np.empty((_NA, cap))
+                            wall_i = not FL[i]
+                            passive = not active[i]
+                            m = uint64(0)
+                            for r in range(nr):
+                                m = _scan(
                                 X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
                                 _NO_SELF, xi, yi, zi, s2, buf, m,
                             )  # fmt: skip
-                        # the kernel id as a literal: one compiled loop per kernel (_pair)
-                        if kernel == 0:
-                            ax, ay, az, dr, den = _pair_terms(0, R, buf, m, i, pc, G, T)
-                        elif kernel == 1:
-                            ax, ay, az, dr, den = _pair_terms(1, R, buf, m, i, pc, G, T)
-                        else:
-                            ax, ay, az, dr, den = _pair_terms(2, R, buf, m, i, pc, G, T)
-                        A[i, 0] += ax
-                        A[i, 1] += ay
-                        A[i, 2] += az
-                        A[i, 3] += dr
-                        A[i, 4] += 0.5 * den
-                        _scatter(A, buf, m, T, R[_NR * i + _M], w)
+                            # the kernel id as a literal: one compiled loop per kernel (_pair)
+                            if kernel == 0:
+                                ax, ay, az, dr, den = _pair_terms(0, R, buf, m, i, pc, G, T)
+                            elif kernel == 1:
+                                ax, ay, az, dr, den = _pair_terms(1, R, buf, m, i, pc, G, T)
+                            else:
+                                ax, ay, az, dr, den = _pair_terms(2, R, buf, m, i, pc, G, T)
+                            A[i, 0] += ax
+                            A[i, 1] += ay
+                            A[i, 2] += az
+                            A[i, 3] += dr
+                            A[i, 4] += 0.5 * den
+                            _scatter(A, buf, m, T, R[_NR * i + _M], w)
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -596,7 +663,7 @@ def _sums(X, Y, Z, FL, R, A, active, dim, cell_start, grid, kernel, support, pc)
     s2 = float(support) * float(support)
     if dim == 3:
         _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
-                     kernel, s2, pc)  # fmt: skip
+                     kernel, s2, pc, numba.get_num_threads())  # fmt: skip
     else:
         _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
                       kernel, s2, pc)  # fmt: skip

@@ -349,3 +349,26 @@ def test_returned_step_limits_are_those_of_the_written_fluid_rates(dim):
     # counting the walls too (a filter dropped) would have changed the maxima
     every = np.zeros(n_own, dtype=np.int8)
     assert step_limits(np.ascontiguousarray(v[:n_own]), acc, s["c"][:n_own], every) != want
+
+
+def test_split_by_load_shares_the_work_not_the_task_count():
+    """The 3D pair loop's tiles go to the threads by load (rates.split_by_load). Each part's
+    load is within one task's load of the mean (the rule puts a task where the middle of its
+    load falls); an equal count of tasks gives the tank above the water to one thread."""
+    from fluid_sph.rates import split_by_load
+
+    rng = np.random.default_rng(5)
+    # a dam break's tiles: the first third full of water, the rest walls only
+    load = np.concatenate([rng.uniform(800, 1200, 40), rng.uniform(0, 60, 80)])
+    for parts in (1, 2, 3, 7):
+        b = split_by_load(load, parts)
+        assert b[0] == 0 and b[-1] == load.size and np.all(np.diff(b) >= 0)
+        share = np.array([load[b[k] : b[k + 1]].sum() for k in range(parts)])
+        assert np.all(np.abs(share - load.sum() / parts) <= load.max()), (parts, share)
+    by_count = np.array([load[:60].sum(), load[60:].sum()])
+    assert by_count.max() / (load.sum() / 2) > 1.5  # what the equal count gave
+    # more parts than tasks, and no load at all: every task in exactly one part
+    b = split_by_load(np.ones(3), 5)
+    assert b[0] == 0 and b[-1] == 3 and np.all(np.diff(b) >= 0)
+    b = split_by_load(np.zeros(4), 2)
+    assert b[0] == 0 and b[-1] == 4
