@@ -438,7 +438,7 @@ def real_run() -> None:
     from fsi.api import build_scene
 
     times = {}
-    for threads in (numba.config.NUMBA_NUM_THREADS, 1):
+    for threads in dict.fromkeys((numba.config.NUMBA_NUM_THREADS, 1)):  # once if only 1
         numba.set_num_threads(threads)
         sc = build_scene("dam-break", dim=3, dp=0.012, t_end=0.02, snapshot_times="none",
                          field_interval=0.0)  # fmt: skip
