@@ -183,7 +183,9 @@ class SlabDecomposition:
 
 
 #: SimulationUnstable's constructor arguments, in order
-_UNSTABLE_FIELDS = ("step", "time", "quantity", "value", "particle", "position", "suggestion")
+_UNSTABLE_FIELDS = (
+    "step", "time", "quantity", "value", "particle", "position", "suggestion", "guard",
+)  # fmt: skip
 
 
 def _diagnosis(exc: BaseException, rank: int) -> dict:

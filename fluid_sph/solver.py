@@ -27,9 +27,15 @@ from .state import FLUID, ParticleState
 
 
 class SimulationUnstable(RuntimeError):
-    """A guard stopped the run. Attributes name what, where and when, and what to try."""
+    """A guard stopped the run. Attributes name what, where and when, and what to try.
 
-    def __init__(self, step, time, quantity, value, particle, position, suggestion):
+    ``guard`` names the threshold that was passed, when it is one a user sets:
+    ``"density_min"`` / ``"density_max"`` (the ends of ``FluidConfig.density_range``) or
+    ``"energy_growth"``; None for the guards that have no threshold to relax (non-finite
+    values, a particle out of the domain, time-step collapse).
+    """
+
+    def __init__(self, step, time, quantity, value, particle, position, suggestion, guard=None):
         self.step = step
         self.time = time
         self.quantity = quantity
@@ -37,6 +43,7 @@ class SimulationUnstable(RuntimeError):
         self.particle = particle
         self.position = position
         self.suggestion = suggestion
+        self.guard = guard
         where = "" if particle is None else f", particle id {particle} at x = {position}"
         super().__init__(
             f"run stopped at step {step}, t = {time:.6g} s: {quantity} = {value}{where}. "
@@ -682,6 +689,7 @@ class FluidSolver:
                     f"{rr:.4f} (allowed [{lo}, {hi}])", pid, pos,
                     "raise sound_speed (the flow is too compressible), enable density "
                     "diffusion (delta) or reduce dt_scale",
+                    "density_min" if s.rho[i] < self._rho_lo else "density_max",
                 )  # fmt: skip
             raise SimulationUnstable(
                 self.step_count, self.time, "particle left the domain",
@@ -711,4 +719,5 @@ class FluidSolver:
                     f"{growth:.4g} J (> {self.cfg.energy_growth} x {energy_scale:.4g} J)",
                     None, None,
                     "the time integration is unstable: reduce dt_scale (beta) or raise alpha",
+                    "energy_growth",
                 )  # fmt: skip

@@ -63,25 +63,35 @@ def restart_scene(run_dir, name: str | None = None, **overrides: Any):
     Args:
         run_dir: a run folder holding ``checkpoint.h5``.
         name: the scene asked for (None: the checkpoint's); must be the checkpoint's.
-        overrides: only ``t_end`` (s, after the checkpoint's time), and ``solid=`` the same
-            user's solid object when the run coupled one.
+        overrides: only ``t_end`` (s, after the checkpoint's time) and the guards'
+            thresholds ``density_min``, ``density_max``, ``energy_growth`` (each validated
+            as for a new run; see :data:`fsi.checkpoint.RESTART_PARAMS`), and ``solid=``
+            the same user's solid object when the run coupled one.
 
     Returns:
         (Scene, fsi.checkpoint.Checkpoint).
 
     Raises:
         fsi.checkpoint.CheckpointError: no or a corrupt checkpoint, another scene, an
-            override other than t_end, t_end not after the checkpoint's time, a user's
-            solid missing (or given for a run that had none).
+            override outside RESTART_PARAMS, t_end not after the checkpoint's time, a
+            user's solid missing (or given for a run that had none).
+        fsi.scenes.ParameterError: a threshold out of its allowed range.
     """
     ck = checkpoint.load(run_dir)
     solid = overrides.pop("solid", None)
     mod = scenes.get(ck.scene)
+    by_name = {p.name: p for p in mod.PARAMS}
     t_end = None
     if "t_end" in overrides:
-        (p_t,) = [p for p in mod.PARAMS if p.name == "t_end"]
-        t_end = p_t.validate(overrides["t_end"])
+        t_end = by_name["t_end"].validate(overrides["t_end"])
     checkpoint.check_restart(ck, name, overrides, t_end)
+    absent = sorted(k for k in overrides if k not in by_name)
+    if absent:
+        raise checkpoint.CheckpointError(
+            f"scene {ck.scene!r} has no parameter {', '.join(repr(k) for k in absent)} "
+            "(it has no fluid guards to change)"
+        )
+    guards = {k: by_name[k].validate(v) for k, v in overrides.items() if k != "t_end"}
     known = {p.name for p in mod.PARAMS}
     params = {k: val for k, val in ck.params.items() if k in known}
     user = str(params.get("solid", "")).startswith("user:")
@@ -99,6 +109,7 @@ def restart_scene(run_dir, name: str | None = None, **overrides: Any):
         )
     if t_end is not None:
         params["t_end"] = t_end
+    params.update(guards)
     try:
         scene = build_scene(ck.scene, **params, **({"solid": solid} if user else {}))
     except ParameterError as exc:

@@ -375,27 +375,34 @@ def restore_gauges(states: list[dict[str, dict]], saved: list[dict], columns: li
 # ------------------------------------------------------------------------------- restart
 
 
+#: the parameters a restart may change: the end time and the guards' thresholds. None of
+#: them enters the state's evolution (a guard only decides when to stop), so a restart that
+#: changes them continues the same trajectory, bit for bit, as a run that had them from the
+#: start; a run stopped by a guard can so be continued past it from its last checkpoint.
+RESTART_PARAMS = ("t_end", "density_min", "density_max", "energy_growth")
+
+
 def check_restart(ck: Checkpoint, scene: str | None, overrides: dict, t_end=None) -> None:
     """Refuse a restart request that does not fit its checkpoint, before any work.
 
     Args:
         ck: the checkpoint. scene: the scene name asked for, or None.
-        overrides: the parameters asked for (only ``t_end`` may be given).
+        overrides: the parameters asked for (only those of :data:`RESTART_PARAMS`).
         t_end: the end time asked for (s, validated), or None for the checkpoint's.
 
     Raises:
-        CheckpointError: another scene; an override other than t_end; t_end not after the
-            checkpoint's time.
+        CheckpointError: another scene; an override outside RESTART_PARAMS; t_end not
+            after the checkpoint's time.
     """
     if scene is not None and scene != ck.scene:
         raise CheckpointError(
             f"the checkpoint in '{ck.path.parent}' is of scene {ck.scene!r}, not {scene!r}"
         )
-    other = sorted(k for k in overrides if k != "t_end")
+    other = sorted(k for k in overrides if k not in RESTART_PARAMS)
     if other:
         raise CheckpointError(
-            "a restart continues the checkpoint's run with its own parameters; only t_end "
-            f"may be changed, got {', '.join(repr(k) for k in other)}"
+            "a restart continues the checkpoint's run with its own parameters; only "
+            f"{', '.join(RESTART_PARAMS)} may be changed, got {', '.join(repr(k) for k in other)}"
         )
     end = ck.t_end if t_end is None else float(t_end)
     if not end > ck.time:

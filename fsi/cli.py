@@ -301,7 +301,8 @@ def main(argv=None) -> int:
     p.add_argument(
         "--restart", metavar="DIR",
         help="continue the run in DIR from its checkpoint.h5, with its parameters (only "
-        "--t-end / --set t_end= may be given), appending to its outputs",
+        "--t-end and the guards' --set density_min= / density_max= / energy_growth= may "
+        "be given, e.g. to continue a run a guard stopped), appending to its outputs",
     )  # fmt: skip
     p.add_argument(
         "--stop-at", dest="stop_at", metavar="S",

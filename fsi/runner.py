@@ -704,9 +704,11 @@ def run(
     loop_info: dict = {}
     if rec.log:
         if restart is not None:
+            changed = _restart_changes(scene, restart)
             rec.log.info(
                 f"scene {scene.name} restarted from {restart.path} at t = {restart.time:.6g} s, "
                 f"step {restart.step}, to t_end = {scene.t_end:g} s"
+                + "".join(f"; {k} {c['checkpoint']} -> {c['now']}" for k, c in changed.items())
             )
         else:
             rec.log.info(f"scene {scene.name} started; parameters {scene.params}")
@@ -740,7 +742,7 @@ def run(
             raise
         status = "unstable"
         diagnosis = {k: _plain(v) for k, v in vars(exc).items() if not k.startswith("_")}
-        diagnosis["message"] = str(exc)
+        diagnosis["message"] = str(exc) + _guard_hint(rec, getattr(exc, "guard", None))
         if rec.log:
             rec.log.error(str(exc))
         print(f"[fsi] {exc}", file=sys.stderr)
@@ -770,6 +772,7 @@ def run(
             "from_step": restart.step,
             "restarts": rec.restarts,
             "wall_time_this_run_s": wall_this,
+            "changed_parameters": _restart_changes(scene, restart),
         }
     summary["output_timings_s"] = dict(rec.timings)
     summary["wall_time_shares"] = _shares(summary, wall)
@@ -807,6 +810,28 @@ def _resume_hint(rec: _Recorder) -> str:
         return ""
     where = f"t = {info['last_t_s']:.6g} s, step {info['last_step']}"
     return f"; checkpoint at {where}: continue with `fsi run --restart {rec.out_dir}`"
+
+
+def _guard_hint(rec: _Recorder, guard: str | None) -> str:
+    """For a guard with a threshold: how to continue past it from the last checkpoint."""
+    info = rec.checkpoint_info
+    if guard is None or "last_t_s" not in info:
+        return ""
+    return (
+        f" The checkpoint at t = {info['last_t_s']:.6g} s (step {info['last_step']}) holds "
+        f"the state before this; if the threshold, not the flow, is at fault, continue with "
+        f"`fsi run --restart {rec.out_dir} --set {guard}=...`"
+    )
+
+
+def _restart_changes(scene, restart: ckpt.Checkpoint) -> dict:
+    """{name: {"checkpoint": old, "now": new}} of the parameters a restart changed."""
+    out = {}
+    for k in ckpt.RESTART_PARAMS:
+        old, new = restart.params.get(k), scene.params.get(k)
+        if old is not None and new is not None and old != new:
+            out[k] = {"checkpoint": _plain(old), "now": _plain(new)}
+    return out
 
 
 def _shares(summary: dict, wall: float) -> dict:

@@ -112,6 +112,31 @@ def _assert_identical(straight, restarted):
 # ------------------------------------------------------------------ (a), (b) bit for bit
 
 
+def test_run_stopped_by_a_guard_continues_past_it_with_a_relaxed_threshold(tmp_path):
+    """A guard only decides when to stop: the dam break stopped by a tight density_max
+    (particle 482 passes 1.01 rho0 at t = 0.168 s), restarted from its last checkpoint with
+    the default 2.0, ends bit for bit where the run with 2.0 from the start ends. Without
+    the new threshold the restart would stop at the same step again."""
+    kw = dict(DAM, t_end=0.2)
+    sa = api.build_scene("dam-break", **kw)
+    assert runner.run(sa, tmp_path / "straight", progress=False).ok
+    b_dir = tmp_path / "split"
+    rb = fsi.run("dam-break", out=b_dir, progress=False, checkpoint_interval=0.02,
+                 **dict(kw, density_max=1.01))  # fmt: skip
+    diag = rb.summary["diagnosis"]
+    assert rb.summary["status"] == "unstable" and diag["guard"] == "density_max"
+    ck = checkpoint.load(b_dir)
+    assert 0 < ck.time < diag["time"] and ck.params["density_max"] == 1.01
+    assert f"--restart {b_dir} --set density_max=..." in diag["message"]
+    sb, ck = api.restart_scene(b_dir, density_max=2.0)
+    rc = runner.run(sb, b_dir, progress=False, restart=ck)
+    assert rc.ok, rc.summary.get("diagnosis")
+    assert rc.summary["restarted"]["changed_parameters"] == {
+        "density_max": {"checkpoint": 1.01, "now": 2.0}
+    }
+    _assert_identical((sa, tmp_path / "straight"), (sb, b_dir))
+
+
 def test_dam_break_stopped_and_restarted_is_bit_identical(tmp_path):
     straight, restarted = _straight_and_restarted(tmp_path, "dam-break", DAM, stop_at=0.045)
     _assert_identical(straight, restarted)
@@ -231,14 +256,20 @@ def _contents(d: Path) -> dict:
     return {p.name: p.read_bytes() for p in sorted(d.iterdir()) if p.is_file()}
 
 
+#: the refusal of a restart that changes a parameter other than t_end and the guards'
+ONLY = "only t_end, density_min, density_max, energy_growth may be changed"
+
+
 @pytest.mark.parametrize(
     "mutate, extra, words",
     [
         (None, ["hydrostatic-tank"], ["of scene 'dam-break', not 'hydrostatic-tank'"]),
         (None, ["--t-end", "0.01"], ["'t_end' = 0.01 s is not after the checkpoint's time",
                                      "allowed t_end > 0.02"]),
-        (None, ["--dp", "0.01"], ["only t_end may be changed", "'dp'"]),
-        (None, ["--set", "alpha=0.1"], ["only t_end may be changed", "'alpha'"]),
+        (None, ["--dp", "0.01"], [ONLY, "'dp'"]),
+        (None, ["--set", "alpha=0.1"], [ONLY, "'alpha'"]),
+        (None, ["--set", "density_min=1.2"], ["parameter 'density_min' = '1.2' is outside",
+                                              "[0.01, 0.999]"]),
         ("garbage", [], ["is not a readable checkpoint (a corrupt or partial file"]),
         ("truncated", [], ["is not a readable checkpoint (a corrupt or partial file"]),
         ("incomplete", [], ["a corrupt or partial file: it was not completed"]),
