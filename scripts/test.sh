@@ -7,4 +7,5 @@ cd "$(dirname "$0")/.."
 export OPENBLAS_NUM_THREADS=${OPENBLAS_NUM_THREADS:-1}
 bash scripts/setup.sh
 .venv/bin/ruff check .
+.venv/bin/ruff format --check . >/dev/null || { .venv/bin/ruff format --check .; echo "ruff format: run .venv/bin/ruff format ."; exit 1; }
 exec .venv/bin/python -m pytest -q -p no:cacheprovider "$@"
