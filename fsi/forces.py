@@ -183,6 +183,43 @@ def region_rms(
     return out
 
 
+def region_coverage(
+    t_sim,
+    t_ref,
+    regions: dict[str, Sequence[tuple[float, float]]] = REGIONS,
+    t_reached: float | None = None,
+) -> dict[str, dict]:
+    """How much of each region a simulated history (on the measured time axis) covers.
+
+    A region is ``complete`` when the history reaches its last measured sample, on the
+    measured axis or in the run's own time (``t_reached``, s: the simulated end before the
+    alignment shift; a run to 3 s completes region III whatever the sign of the shift). What
+    the alignment leaves uncovered at the start (measured samples before the shifted t = 0,
+    the still water before the wave arrives) does not make a region incomplete; a history
+    that ends inside a region (a short run, a run a guard stopped) does.
+
+    Returns:
+        {region name: {"covered_s": [first, last] measured time covered, s (None: none),
+        "complete": bool}}.
+    """
+    t_sim = np.asarray(t_sim, dtype=float)
+    t_ref = np.asarray(t_ref, dtype=float)
+    lo, hi = float(t_sim[0]), float(t_sim[-1])
+    reach = hi if t_reached is None else max(hi, float(t_reached))
+    out = {}
+    for name, spans in regions.items():
+        sel = np.zeros(t_ref.shape, dtype=bool)
+        for a, b in spans:
+            sel |= (t_ref >= a) & (t_ref < b)
+        inside = sel & (t_ref >= lo) & (t_ref <= hi)
+        covered = [float(t_ref[inside].min()), float(t_ref[inside].max())] if inside.any() else None
+        out[name] = {
+            "covered_s": covered,
+            "complete": bool(sel.any() and reach >= t_ref[sel].max()),
+        }
+    return out
+
+
 def morison_force(
     u_s,
     du_s,

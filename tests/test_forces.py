@@ -80,6 +80,54 @@ def test_region_rms_on_synthetic_histories():
     assert math.isnan(short["II"])
 
 
+def test_region_coverage_says_which_regions_a_history_completes():
+    """A history that ends inside region II completes region I only; the samples before a
+    positive alignment shift (still water) do not make region I incomplete; a run to 3 s
+    with a negative shift still completes region III (its own time reached 3 s)."""
+    t_ref = np.linspace(0.0, 2.999, 300)  # the measured samples, 0.01 s apart
+    t_sim = _t(t_end=1.333)
+    c = forces.region_coverage(t_sim + 0.068, t_ref)
+    assert c["I"]["complete"] and not c["II"]["complete"] and not c["I+II+III"]["complete"]
+    assert c["III"] == {"covered_s": None, "complete": False}
+    # region II is covered from its first sample to the last one before 1.333 + 0.068 s
+    assert c["II"]["covered_s"][0] == pytest.approx(1.0, abs=0.011)
+    assert c["II"]["covered_s"][1] == pytest.approx(1.401, abs=0.011)
+    assert c["I"]["covered_s"][0] == pytest.approx(0.068, abs=0.011)  # shifted start
+    full = forces.region_coverage(_t() - 0.02, t_ref, t_reached=3.0)
+    assert all(v["complete"] for v in full.values())
+    # without the run's own end time the shifted history stops at 2.98 s, before 2.999 s
+    assert not forces.region_coverage(_t() - 0.02, t_ref)["III"]["complete"]
+
+
+def test_dam_break_column_flat_region_errors_are_nan_where_the_history_stops_short():
+    """The flat region errors (what a sweep compares) are the region's whole RMS or NaN;
+    the nested ones stay partial, with the coverage beside them, and the record's RMS
+    becomes the primary metric of a short run."""
+    from fsi.scenes import dam_break_column as dbc
+
+    t_exp = np.linspace(0.0, 2.999, 300)
+    f_exp = np.where(t_exp > 0.3, 10.0, 0.0) + np.sin(5 * t_exp)
+    v = dict(force_cutoff_hz=20.0, force_filter="butterworth", arrival_fraction=0.3)
+    t = _t(t_end=3.0)
+    f_sim = np.where(t > 0.3, 10.0, 0.0) + np.sin(5 * t) + 0.5  # 0.5 N off everywhere
+    hist = {"t": t, "fx_N": f_sim}
+    full = dbc.analyse(hist, v, t_exp, f_exp, t_exp, f_exp)
+    assert full["primary_error_metric"] == "rms_error_I_II_III_N"
+    assert full["rms_error_III_N"] == pytest.approx(0.5, abs=0.05)
+    short = t < 1.333
+    part = dbc.analyse({"t": t[short], "fx_N": f_sim[short]}, v, t_exp, f_exp, t_exp, f_exp)
+    # the same region I (the zero-phase filter's end effect of the shorter history aside)
+    assert part["rms_error_I_N"] == pytest.approx(full["rms_error_I_N"], rel=1e-3)
+    for k in ("rms_error_II_N", "rms_error_III_N", "rms_error_I_II_N", "rms_error_I_II_III_N"):
+        assert math.isnan(part[k]), k
+    assert part["rms_error_N"]["II"] == pytest.approx(0.5, abs=0.05)  # partial, kept
+    assert not part["rms_region_coverage"]["II"]["complete"]
+    assert part["primary_error_metric"] == "rms_error_record_N"
+    # the record here is the covered part of I+II: the same measured samples
+    assert part["rms_error_record_N"] == pytest.approx(part["rms_error_N"]["I+II"], rel=1e-12)
+    assert part["rms_record_span_s"][1] == pytest.approx(1.333, abs=0.01)
+
+
 def test_morison_against_hand_values():
     """Eq 39 in still water, by hand.
 

@@ -54,8 +54,16 @@ DEFAULT_TINY = dict(t_end=0.005, field_interval=0.0)
 #: results a tiny run leaves NaN by design: comparisons with measurements at times the run
 #: does not reach (e.g. the measured velocity record starts later than t_end)
 NAN_OK: dict[str, set[str]] = {
-    # a run of a few steps has no sample in regions II and III (NaN by design: no data)
-    "dam-break-column": {"velocity_rms_error_m_s", "rms_error_II_N", "rms_error_III_N"},
+    # a run of a few steps completes no region of Table 5 (NaN by design: its flat errors
+    # stand for whole regions; rms_error_record_N is its figure)
+    "dam-break-column": {
+        "velocity_rms_error_m_s",
+        "rms_error_I_N",
+        "rms_error_II_N",
+        "rms_error_III_N",
+        "rms_error_I_II_N",
+        "rms_error_I_II_III_N",
+    },
 }
 
 KERNELS = ("quartic", "wendland")

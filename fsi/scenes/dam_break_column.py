@@ -345,13 +345,26 @@ def analyse(hist: dict, v: dict, t_exp, f_exp, t_vel, u_vel) -> dict:
     )
     rms_f = forces.region_rms(t + shift, ff, t_exp, f_exp)
     rms_r = forces.region_rms(t + shift, fx, t_exp, f_exp)
+    cover = forces.region_coverage(t + shift, t_exp, t_reached=float(t[-1]))
+    # the nested errors are over what each region's history covers (rms_region_coverage
+    # says how much); the flat copies, one per region of Table 5 (a sweep tabulates them and
+    # their ER/ER_ref), are NaN for a region the history ends inside, so that a short or
+    # stopped run does not pass a part of a region for the whole of it
     out["rms_error_N"] = rms_f
     out["rms_error_raw_N"] = rms_r
-    # flat copies, one per region of Table 5 (a sweep tabulates them and their ER/ER_ref)
+    out["rms_region_coverage"] = cover
     for name, key in (("I+II+III", "I_II_III"), ("I", "I"), ("II", "II"), ("III", "III"),
                       ("I+II", "I_II")):  # fmt: skip
-        out[f"rms_error_{key}_N"] = rms_f[name]
-    out["primary_error_metric"] = "rms_error_I_II_III_N"
+        out[f"rms_error_{key}_N"] = rms_f[name] if cover[name]["complete"] else math.nan
+    # over every measured sample the history covers: the figure of a run shorter than 3 s
+    rec = forces.region_rms(t + shift, ff, t_exp, f_exp, {"record": [(-math.inf, math.inf)]})
+    out["rms_error_record_N"] = rec["record"]
+    out["rms_record_span_s"] = [max(float(t[0] + shift), float(t_exp[0])),
+                                min(float(t[-1] + shift), float(t_exp[-1]))]  # fmt: skip
+    # the sweep's and the advisor's default: the whole of Table 5's I+II+III when covered
+    out["primary_error_metric"] = (
+        "rms_error_I_II_III_N" if cover["I+II+III"]["complete"] else "rms_error_record_N"
+    )
     u = hist.get("u_probe_m_s")
     if u is not None:
         # the measured velocity record has its own time origin (digitised from another figure:
@@ -410,10 +423,17 @@ def plot_force_velocity(hist, res, v, t_exp, f_exp, t_vel, u_vel, out_dir) -> li
     ax.set_ylabel("force on the column, x (N)")
     pk = res.get("peak_force_N", math.nan) if isinstance(res, dict) else math.nan
     rms = res.get("rms_error_N", {}) if isinstance(res, dict) else {}
+    cover = res.get("rms_region_coverage", {}) if isinstance(res, dict) else {}
+    if cover.get("I+II+III", {}).get("complete", True):
+        rms_text = f"RMS I+II+III {rms.get('I+II+III', math.nan):.2f} N"
+    else:  # a short or stopped run: the RMS over what it covers, and say so
+        a, b = res.get("rms_record_span_s", [math.nan, math.nan])
+        rms_text = (
+            f"RMS {res.get('rms_error_record_N', math.nan):.2f} N over {a:.2f}-{b:.2f} s only"
+        )
     ax.set_title(
         f"dam-break-column: dp = {v['dp']:g} m, lambda = {v['h_factor']:g}, "
-        f"{v['eos']}\npeak {pk:.1f} N (measured 33.1 N), RMS I+II+III "
-        f"{rms.get('I+II+III', math.nan):.2f} N"
+        f"{v['eos']}\npeak {pk:.1f} N (measured 33.1 N), {rms_text}"
     )
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
