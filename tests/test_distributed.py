@@ -370,6 +370,8 @@ def test_an_error_on_one_rank_ends_both(tmp_path):
 
     s = json.loads((tmp_path / "bad" / "summary.json").read_text())
     assert s["status"] == "unstable" and "rank" in s["diagnosis"]
+    # the threshold that tripped crosses the ranks with the rest of the diagnosis
+    assert s["diagnosis"]["guard"] == "density_min"
 
 
 def test_ranks_flag_relaunches_under_mpiexec(tmp_path):
