@@ -92,8 +92,7 @@ def restart_scene(run_dir, name: str | None = None, **overrides: Any):
             "(it has no fluid guards to change)"
         )
     guards = {k: by_name[k].validate(v) for k, v in overrides.items() if k != "t_end"}
-    known = {p.name for p in mod.PARAMS}
-    params = {k: val for k, val in ck.params.items() if k in known}
+    params = {k: val for k, val in ck.params.items() if k in by_name}
     user = str(params.get("solid", "")).startswith("user:")
     if user:
         if solid is None or isinstance(solid, str):
