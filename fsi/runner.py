@@ -702,9 +702,9 @@ def run(
     status = "completed"
     diagnosis = None
     loop_info: dict = {}
+    changed = _restart_changes(scene, restart) if restart is not None else {}
     if rec.log:
         if restart is not None:
-            changed = _restart_changes(scene, restart)
             rec.log.info(
                 f"scene {scene.name} restarted from {restart.path} at t = {restart.time:.6g} s, "
                 f"step {restart.step}, to t_end = {scene.t_end:g} s"
@@ -772,7 +772,7 @@ def run(
             "from_step": restart.step,
             "restarts": rec.restarts,
             "wall_time_this_run_s": wall_this,
-            "changed_parameters": _restart_changes(scene, restart),
+            "changed_parameters": changed,
         }
     summary["output_timings_s"] = dict(rec.timings)
     summary["wall_time_shares"] = _shares(summary, wall)

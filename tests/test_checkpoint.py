@@ -194,6 +194,9 @@ def test_solid_only_scene_stopped_and_restarted_is_bit_identical(tmp_path):
     for k, val in sa.solid.checkpoint_state().items():
         assert _same_bits(val, sb.solid.checkpoint_state()[k]), k
     assert (tmp_path / "a/history.csv").read_bytes() == (tmp_path / "b/history.csv").read_bytes()
+    # a scene without a fluid has no guard thresholds to change at a restart
+    with pytest.raises(checkpoint.CheckpointError, match="has no parameter 'density_min'"):
+        api.restart_scene(tmp_path / "b", t_end=0.003, density_min=0.3)
 
 
 # ------------------------------------------------------------------ (c) SIGTERM

@@ -116,7 +116,9 @@ def test_dam_break_column_flat_region_errors_are_nan_where_the_history_stops_sho
     assert full["rms_error_III_N"] == pytest.approx(0.5, abs=0.05)
     short = t < 1.333
     part = dbc.analyse({"t": t[short], "fx_N": f_sim[short]}, v, t_exp, f_exp, t_exp, f_exp)
-    # the same region I (the zero-phase filter's end effect of the shorter history aside)
+    # the same region I, but for the zero-phase filter's end effect: the cut history is
+    # filtered with its own end at 1.333 s (3e-5 relative measured; 1e-3 is that with margin,
+    # far below the 0.5 N offset the test is about)
     assert part["rms_error_I_N"] == pytest.approx(full["rms_error_I_N"], rel=1e-3)
     for k in ("rms_error_II_N", "rms_error_III_N", "rms_error_I_II_N", "rms_error_I_II_III_N"):
         assert math.isnan(part[k]), k
@@ -125,7 +127,8 @@ def test_dam_break_column_flat_region_errors_are_nan_where_the_history_stops_sho
     assert part["primary_error_metric"] == "rms_error_record_N"
     # the record here is the covered part of I+II: the same measured samples
     assert part["rms_error_record_N"] == pytest.approx(part["rms_error_N"]["I+II"], rel=1e-12)
-    assert part["rms_record_span_s"][1] == pytest.approx(1.333, abs=0.01)
+    # the last measured sample covered, 0.01 s apart; no shift here (arrivals equal)
+    assert part["rms_record_span_s"][1] == pytest.approx(1.333, abs=0.011)
 
 
 def test_morison_against_hand_values():

@@ -357,10 +357,11 @@ def analyse(hist: dict, v: dict, t_exp, f_exp, t_vel, u_vel) -> dict:
                       ("I+II", "I_II")):  # fmt: skip
         out[f"rms_error_{key}_N"] = rms_f[name] if cover[name]["complete"] else math.nan
     # over every measured sample the history covers: the figure of a run shorter than 3 s
-    rec = forces.region_rms(t + shift, ff, t_exp, f_exp, {"record": [(-math.inf, math.inf)]})
-    out["rms_error_record_N"] = rec["record"]
-    out["rms_record_span_s"] = [max(float(t[0] + shift), float(t_exp[0])),
-                                min(float(t[-1] + shift), float(t_exp[-1]))]  # fmt: skip
+    record = {"record": [(-math.inf, math.inf)]}
+    out["rms_error_record_N"] = forces.region_rms(t + shift, ff, t_exp, f_exp, record)["record"]
+    out["rms_record_span_s"] = forces.region_coverage(t + shift, t_exp, record)["record"][
+        "covered_s"
+    ]
     # the sweep's and the advisor's default: the whole of Table 5's I+II+III when covered
     out["primary_error_metric"] = (
         "rms_error_I_II_III_N" if cover["I+II+III"]["complete"] else "rms_error_record_N"
@@ -427,7 +428,7 @@ def plot_force_velocity(hist, res, v, t_exp, f_exp, t_vel, u_vel, out_dir) -> li
     if cover.get("I+II+III", {}).get("complete", True):
         rms_text = f"RMS I+II+III {rms.get('I+II+III', math.nan):.2f} N"
     else:  # a short or stopped run: the RMS over what it covers, and say so
-        a, b = res.get("rms_record_span_s", [math.nan, math.nan])
+        a, b = res.get("rms_record_span_s") or [math.nan, math.nan]
         rms_text = (
             f"RMS {res.get('rms_error_record_N', math.nan):.2f} N over {a:.2f}-{b:.2f} s only"
         )
