@@ -13,6 +13,18 @@ expanded (mu = rho/rho0 - 1 ~ -gamma0 E0 / (rho0 C^2)), and the pressure at dept
 rho0 g d whatever E0 is. ``fsi run ... --set gruneisen_e0=0`` removes the background.
 Were 3.072e5 read as J/kg (E0 = rho0 * 3.072e5 = 3.07e8 J/m^3), the background pressure would
 be 33.8 MPa, which no open-surface water column can hold.
+
+Which E eqs 14-15 take. LS-DYNA's Gruneisen EOS takes the current internal energy (the
+default here: each particle's e, integrated by eq 11). The paper calls E "the initial
+internal energy per unit volume"; ``EOSParams.fixed_energy`` = e0 holds E at rho0 e0 in the
+pressure (eq 11 still integrates e, for the energy account). With a sound speed reduced to
+about 10 times the flow speed (weakly compressible SPH), rho0 C^2 is ~3e5 Pa and the energy
+term (gamma0 + a mu) rho0 e changes the pressure by ~27 Pa per J/kg: the symmetric pressure
+work of eq 11 moves a particle's e by hundreds of J/kg in a splash (it shares the work of a
+pair equally, whatever the particle's own pressure), which turns into tens of kPa of
+tension. The energy term's share of dP/drho, a E0 / (rho0 C^2), is 3 at C = 17 m/s (the
+A1-A3 dam break) and 4e-4 at the real C of water (1484 m/s): there, e barely moves P, as
+holding E fixed makes it.
 """
 
 from __future__ import annotations
@@ -26,7 +38,7 @@ EOS_NAMES = ("gruneisen", "tait", "linear")
 GRUNEISEN, TAIT, LINEAR = 0, 1, 2
 
 # indices into the parameter array
-P_ID, P_RHO0, P_C, P_GAMMA, P_S1, P_S2, P_S3, P_G0, P_A, P_BG = range(10)
+P_ID, P_RHO0, P_C, P_GAMMA, P_S1, P_S2, P_S3, P_G0, P_A, P_BG, P_EFIX, P_E0 = range(12)
 
 
 @dataclass(frozen=True)
@@ -42,6 +54,9 @@ class EOSParams:
         gamma0: Gruneisen gamma0 (Table 1: 0.11).
         a: first-order volume correction to gamma0 (Table 1: 3).
         background: constant pressure added to the Tait and linear laws, Pa (default 0).
+        fixed_energy: None: eqs 14-15 take each particle's specific internal energy e;
+            a value e0 (J/kg): they take E = rho0 e0 whatever e is (see the module
+            docstring). Gruneisen only.
     """
 
     name: str = "gruneisen"
@@ -54,6 +69,7 @@ class EOSParams:
     gamma0: float = 0.11
     a: float = 3.0
     background: float = 0.0
+    fixed_energy: float | None = None
 
     def __post_init__(self):
         if self.name not in EOS_NAMES:
@@ -64,6 +80,8 @@ class EOSParams:
             raise ValueError(f"sound_speed = {self.sound_speed} must be > 0 m/s")
         if not self.tait_gamma >= 1:
             raise ValueError(f"tait_gamma = {self.tait_gamma} must be >= 1")
+        if self.fixed_energy is not None and not np.isfinite(self.fixed_energy):
+            raise ValueError(f"fixed_energy = {self.fixed_energy} must be finite J/kg or None")
 
     def array(self) -> np.ndarray:
         return np.array(
@@ -78,6 +96,8 @@ class EOSParams:
                 self.gamma0,
                 self.a,
                 self.background,
+                0.0 if self.fixed_energy is None else 1.0,
+                0.0 if self.fixed_energy is None else self.fixed_energy,
             ],
             dtype=np.float64,
         )
@@ -96,6 +116,8 @@ def pressure_one(rho, e, par):
         b = rho0 * c * c / g
         return b * ((rho / rho0) ** g - 1.0) + par[P_BG]
     # Gruneisen; mu = rho/rho0 - 1, E = rho0 * e (energy per unit reference volume)
+    if par[P_EFIX] > 0.0:
+        e = par[P_E0]
     mu = rho / rho0 - 1.0
     big_e = rho0 * e
     g0 = par[P_G0]
@@ -171,9 +193,11 @@ def pressure_and_sound_speed(rho, e, par, p_out, c_out):
         d = 1e-6 * rho0
         two_d = 2.0 * d
         cmin2 = 0.01 * c * c
+        fix = par[P_EFIX] > 0.0
+        e0 = par[P_E0]
         for i in prange(rho.shape[0]):
             r = rho[i]
-            ei = e[i]
+            ei = e0 if fix else e[i]
             p_out[i] = _gruneisen(r, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
             hi = _gruneisen(r + d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
             lo = _gruneisen(r - d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)

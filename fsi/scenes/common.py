@@ -104,6 +104,14 @@ def fluid_params(
             low=0.0,
             high=1e9,
         ),  # fmt: skip
+        Param(
+            "gruneisen_energy",
+            "evolving",
+            "-",
+            "E of eqs 14-15: evolving (each particle's e, as LS-DYNA) or initial (held at "
+            "gruneisen_e0, as the paper words it; no tension from drifting e)",
+            choices=("evolving", "initial"),
+        ),
         Param("gruneisen_s1", 1.979, "-", "Gruneisen S1 (Table 1)", low=0.0, high=10.0),
         Param("gruneisen_gamma0", 0.11, "-", "Gruneisen gamma0 (Table 1)", low=0.0, high=10.0),
         Param("gruneisen_a", 3.0, "-", "Gruneisen a (Table 1)", low=0.0, high=10.0),
@@ -166,6 +174,11 @@ def eos_params(values: dict, c: float) -> EOSParams:
         s1=values["gruneisen_s1"],
         gamma0=values["gruneisen_gamma0"],
         a=values["gruneisen_a"],
+        fixed_energy=(
+            initial_energy(values)
+            if values["eos"] == "gruneisen" and values.get("gruneisen_energy") == "initial"
+            else None
+        ),
     )
 
 
