@@ -684,11 +684,22 @@ class FluidSolver:
             if code == 2:
                 rr = s.rho[i] / self.cfg.eos.rho0
                 lo, hi = self.cfg.density_range
+                hint = (
+                    "raise sound_speed (the flow is too compressible), enable density "
+                    "diffusion (delta) or reduce dt_scale"
+                )
+                eos = self.cfg.eos
+                if s.rho[i] < self._rho_lo and eos.name == "gruneisen" and eos.fixed_energy is None:
+                    # the A2 dam-break column: e drifted, the energy term of eqs 14-15 pulled
+                    hint += (
+                        f"; with the Gruneisen EOS the pressure follows e too (this particle: "
+                        f"e = {s.e[i]:.4g} J/kg, p = {s.p[i]:.4g} Pa): holding E at E0 "
+                        "(EOSParams.fixed_energy; fsi: gruneisen_energy=initial) removes the "
+                        "tension a drifting e gives"
+                    )
                 raise SimulationUnstable(
                     self.step_count, self.time, "density ratio rho/rho0",
-                    f"{rr:.4f} (allowed [{lo}, {hi}])", pid, pos,
-                    "raise sound_speed (the flow is too compressible), enable density "
-                    "diffusion (delta) or reduce dt_scale",
+                    f"{rr:.4f} (allowed [{lo}, {hi}])", pid, pos, hint,
                     "density_min" if s.rho[i] < self._rho_lo else "density_max",
                 )  # fmt: skip
             raise SimulationUnstable(

@@ -250,6 +250,7 @@ def test_sound_speed_floor_in_strong_expansion():
         ({"sound_speed": 0.0}, r"sound_speed = 0.0 must be > 0 m/s"),
         ({"sound_speed": -5.0}, r"sound_speed = -5.0 must be > 0"),
         ({"name": "tait", "tait_gamma": 0.5}, r"tait_gamma = 0.5 must be >= 1"),
+        ({"fixed_energy": float("inf")}, r"fixed_energy = inf must be finite J/kg or None"),
     ],
 )
 def test_bad_parameters(kwargs, match):
@@ -257,7 +258,7 @@ def test_bad_parameters(kwargs, match):
         EOSParams(**kwargs)
 
 
-@pytest.mark.parametrize("params", [GRU, GRU_S])
+@pytest.mark.parametrize("params", [GRU, GRU_S, EOSParams(fixed_energy=e0)])
 def test_vectorised_gruneisen_loop_is_the_scalar_law_bit_for_bit(params):
     """pressure_and_sound_speed runs Gruneisen through a branch-free loop of its own; it must
     give exactly pressure_one and sound_speed_one (the solver's results, and the figures
@@ -275,3 +276,35 @@ def test_vectorised_gruneisen_loop_is_the_scalar_law_bit_for_bit(params):
     c_ref = np.array([sound_speed_one(r, x, par) for r, x in zip(rho, e, strict=True)])
     np.testing.assert_array_equal(p, p_ref)
     np.testing.assert_array_equal(c, c_ref)
+
+
+@pytest.mark.parametrize("c0", [C, 17.2])  # water, and the A1-A3 dam break's reduced C
+def test_fixed_energy_takes_e0_whatever_e_is(c0):
+    """fixed_energy = e0: eqs 14-15 with E = rho0 e0 for every particle, in compression and
+    expansion, pressure and sound speed; the same as the evolving law at e = e0, and not at
+    another e (so a run that ignored the option would fail here)."""
+    evolving = EOSParams(sound_speed=c0)
+    fixed = EOSParams(sound_speed=c0, fixed_energy=e0)
+    rho = np.array([900.0, 990.0, 999.0, 1000.0, 1001.0, 1010.0, 1100.0])
+    for e in (-500.0, 0.0, e0, 2000.0):
+        ee = np.full(rho.size, e)
+        np.testing.assert_array_equal(
+            pressure(rho, ee, fixed), pressure(rho, np.full(rho.size, e0), evolving)
+        )
+        np.testing.assert_array_equal(
+            sound_speed(rho, ee, fixed), sound_speed(rho, np.full(rho.size, e0), evolving)
+        )
+    # at e0 - 800 J/kg (the A2 run's drift, README) the evolving law is tens of kPa lower at
+    # rest density with the reduced C: the tension the option removes
+    drop = p1(RHO0, e0, evolving) - p1(RHO0, e0 - 800.0, evolving)
+    assert drop == pytest.approx(0.11 * RHO0 * 800.0)  # gamma0 rho0 de at mu = 0 (eq 15)
+    assert p1(RHO0, e0 - 800.0, fixed) == p1(RHO0, e0, fixed)
+
+
+def test_fixed_energy_inverts_to_the_same_initial_state():
+    # the initial hydrostatic state (setup inverts the EOS at e0) does not depend on the option
+    depth = np.linspace(0.0, 0.3, 7)
+    pt = RHO0 * 9.81 * depth
+    a = invert(pt, np.full(pt.size, e0), EOSParams(sound_speed=17.2))
+    b = invert(pt, np.full(pt.size, -100.0), EOSParams(sound_speed=17.2, fixed_energy=e0))
+    np.testing.assert_array_equal(a, b)

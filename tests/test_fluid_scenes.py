@@ -200,6 +200,21 @@ def test_extremes_stay_bounded_or_stop_with_diagnosis(extra, outcome, tmp_path):
         assert np.all(np.isfinite(hist["front_m"]))
 
 
+@pytest.mark.parametrize(("mode", "hinted"), [("evolving", True), ("initial", False)])
+def test_gruneisen_density_stop_names_the_energy_term(mode, hinted, tmp_path):
+    """A Gruneisen run stopped by density_min says that its pressure follows e as well, and
+    how to hold E fixed (the cause of the A2 dam-break column's stop, README); a run that
+    already holds it is not told so. gruneisen_e0 = 0 and C = 3 m/s make the flow too soft,
+    as the linear case above."""
+    res = fsi.run("dam-break", out=tmp_path, dp=0.02, t_end=0.3, sound_speed=3.0,
+                  gruneisen_e0=0.0, gruneisen_energy=mode, field_interval=0.0)  # fmt: skip
+    assert not res.ok
+    d = res.summary["diagnosis"]
+    assert d["guard"] == "density_min", d
+    assert ("gruneisen_energy=initial" in d["suggestion"]) == hinted, d["suggestion"]
+    assert ("J/kg" in d["suggestion"]) == hinted
+
+
 def test_soft_sound_speed_stops_with_density_diagnosis(tmp_path):
     """C = 3 m/s: the flow (2.4 m/s) is nearly sonic, the column expands; the density guard
     fires first (rho/rho0 below 0.5, measured 0.498 at step 81, t = 0.099 s), before the
@@ -383,3 +398,24 @@ def test_cli_sweep_runs_every_case_and_tabulates(tmp_path):
     p = subprocess.run(bad, capture_output=True, text=True, timeout=600)
     assert p.returncode == 2 and "h_factor" in p.stderr
     assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "fixed"),
+    [
+        ({}, None),  # default: LS-DYNA's evolving E
+        ({"gruneisen_energy": "initial"}, 3.072e5 / 1000.0),  # E0 / rho0, J/kg
+        ({"gruneisen_energy": "initial", "gruneisen_e0": 1e5}, 100.0),
+        ({"gruneisen_energy": "initial", "eos": "tait"}, None),  # Gruneisen only
+    ],
+)
+def test_gruneisen_energy_reaches_the_solver(overrides, fixed):
+    # the scene parameter picks which E eqs 14-15 take (fluid_sph.eos: fixed_energy)
+    scene = fsi.build_scene("dam-break", dp=0.05, t_end=0.01, field_interval=0.0, **overrides)
+    got = scene.fluid.cfg.eos.fixed_energy
+    assert got == (None if fixed is None else pytest.approx(fixed))
+
+
+def test_unknown_gruneisen_energy_is_refused_before_work():
+    with pytest.raises(fsi.ParameterError, match="gruneisen_energy"):
+        fsi.build_scene("dam-break", gruneisen_energy="final")
