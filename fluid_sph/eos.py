@@ -19,12 +19,15 @@ default here: each particle's e, integrated by eq 11). The paper calls E "the in
 internal energy per unit volume"; ``EOSParams.fixed_energy`` = e0 holds E at rho0 e0 in the
 pressure (eq 11 still integrates e, for the energy account). With a sound speed reduced to
 about 10 times the flow speed (weakly compressible SPH), rho0 C^2 is ~3e5 Pa and the energy
-term (gamma0 + a mu) rho0 e changes the pressure by ~27 Pa per J/kg: the symmetric pressure
-work of eq 11 moves a particle's e by hundreds of J/kg in a splash (it shares the work of a
-pair equally, whatever the particle's own pressure), which turns into tens of kPa of
-tension. The energy term's share of dP/drho, a E0 / (rho0 C^2), is 3 at C = 17 m/s (the
-A1-A3 dam break) and 4e-4 at the real C of water (1484 m/s): there, e barely moves P, as
-holding E fixed makes it.
+term (gamma0 + a mu) rho0 e changes the pressure by 27-110 Pa per J/kg. In the A2 dam-break
+column e fell from 307 to as low as -525 J/kg at some particles (README), which gave tens of
+kPa of tension. What moves e: eq 11 shares each pair's pressure work equally, whatever the
+particle's own pressure. At that run's 1.30 s checkpoint the share taken from the
+neighbours' pressure, 1/2 sum_j m_j (P_j/rho_j^2 - P_i/rho_i^2) v_ij . grad W, spread over
+-95 to +215 J/kg/s (5-95 %) at the low-e particles, against a median 5.6 J/kg/s of their own
+pressure work (``benchmarks/inspect_checkpoint.py --energy-split``). The energy term's share
+of dP/drho, a E0 / (rho0 C^2), is 3 at C = 17 m/s (the A1-A3 dam break) and 4e-4 at the real
+C of water (1484 m/s): there, e barely moves P, as holding E fixed makes it.
 """
 
 from __future__ import annotations
