@@ -432,9 +432,12 @@ def plot_force_velocity(hist, res, v, t_exp, f_exp, t_vel, u_vel, out_dir) -> li
         rms_text = (
             f"RMS {res.get('rms_error_record_N', math.nan):.2f} N over {a:.2f}-{b:.2f} s only"
         )
+    eos = v["eos"]
+    if eos == "gruneisen" and v.get("gruneisen_energy") == "initial":
+        eos += " (E held at E0)"
     ax.set_title(
         f"dam-break-column: dp = {v['dp']:g} m, lambda = {v['h_factor']:g}, "
-        f"{v['eos']}\npeak {pk:.1f} N (measured 33.1 N), {rms_text}"
+        f"{eos}\npeak {pk:.1f} N (measured 33.1 N), {rms_text}"
     )
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
