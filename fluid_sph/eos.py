@@ -83,8 +83,14 @@ class EOSParams:
             raise ValueError(f"sound_speed = {self.sound_speed} must be > 0 m/s")
         if not self.tait_gamma >= 1:
             raise ValueError(f"tait_gamma = {self.tait_gamma} must be >= 1")
-        if self.fixed_energy is not None and not np.isfinite(self.fixed_energy):
-            raise ValueError(f"fixed_energy = {self.fixed_energy} must be finite J/kg or None")
+        if self.fixed_energy is not None:
+            if not np.isfinite(self.fixed_energy):
+                raise ValueError(f"fixed_energy = {self.fixed_energy} must be finite J/kg or None")
+            if self.name != "gruneisen":
+                raise ValueError(
+                    f"fixed_energy = {self.fixed_energy} applies to eos = 'gruneisen' only "
+                    f"(eos = {self.name!r} has no energy term): allowed None"
+                )
 
     def array(self) -> np.ndarray:
         return np.array(

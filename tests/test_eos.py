@@ -251,6 +251,7 @@ def test_sound_speed_floor_in_strong_expansion():
         ({"sound_speed": -5.0}, r"sound_speed = -5.0 must be > 0"),
         ({"name": "tait", "tait_gamma": 0.5}, r"tait_gamma = 0.5 must be >= 1"),
         ({"fixed_energy": float("inf")}, r"fixed_energy = inf must be finite J/kg or None"),
+        ({"name": "tait", "fixed_energy": 307.2}, r"fixed_energy = 307.2 applies to eos = 'gr"),
     ],
 )
 def test_bad_parameters(kwargs, match):
@@ -294,8 +295,8 @@ def test_fixed_energy_takes_e0_whatever_e_is(c0):
         np.testing.assert_array_equal(
             sound_speed(rho, ee, fixed), sound_speed(rho, np.full(rho.size, e0), evolving)
         )
-    # at e0 - 800 J/kg (the A2 run's drift, README) the evolving law is tens of kPa lower at
-    # rest density with the reduced C: the tension the option removes
+    # at e0 - 800 J/kg (the A2 run's drift, README) the evolving law is gamma0 rho0 800 Pa =
+    # 88 kPa lower at rest density, whatever C: the tension the option removes
     drop = p1(RHO0, e0, evolving) - p1(RHO0, e0 - 800.0, evolving)
     assert drop == pytest.approx(0.11 * RHO0 * 800.0)  # gamma0 rho0 de at mu = 0 (eq 15)
     assert p1(RHO0, e0 - 800.0, fixed) == p1(RHO0, e0, fixed)
