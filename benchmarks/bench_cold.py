@@ -39,7 +39,8 @@ Goal (the throughput issue): cold <= 20 s and warm <= 3 s for every scene.
 Usage::
 
     .venv/bin/python benchmarks/bench_cold.py [--cold] [--scenes dam-break,hydrostatic-plate]
-        [--top 25] [--fresh-user-caches] [--no-imports] [--in-place] [--json PATH] [--keep]
+        [--top 25] [--fresh-user-caches] [--no-imports] [--no-precompile] [--in-place]
+        [--json PATH] [--keep]
 
 ``--cold`` is the default behaviour (cold and warm are always both printed). Each scene runs
 from its own copy of the packages' sources as git lists them (tracked and untracked files,
@@ -92,7 +93,7 @@ if _path:
 
     def _write(kind, name, sig, t0, t1, nested, **extra):
         rec = {"kind": kind, "name": name, "sig": sig, "t0": t0, "t1": t1,
-               "self": t1 - t0 - nested, **extra}
+               "self": t1 - t0 - nested, "pid": _os.getpid(), **extra}
         _log.write(_json.dumps(rec) + "\n")
 
     class _Compiles(_event.Listener):
@@ -188,7 +189,7 @@ def launch(
             proc.stderr.close()
     rc = None if killed else proc.returncode
     cpu = usage.ru_utime + usage.ru_stime
-    return {"t_launch": t_launch, "marks": marks, "rc": rc, "cpu_s": cpu,
+    return {"t_launch": t_launch, "pid": proc.pid, "marks": marks, "rc": rc, "cpu_s": cpu,
             "tail": "\n".join(tail), "importtime": lines}  # fmt: skip
 
 
@@ -211,18 +212,23 @@ def phase_of(t_rel: float, marks: dict) -> str | None:
 
 
 def phases(run: dict) -> dict:
-    """Per phase: wall s, and Numba compile / cache load / cache save s (self times)."""
+    """Per phase: wall s, and Numba compile / cache load / cache save s (self times) of the
+    run's own process; ``helper``: the compile s of its helper processes (fsi.precompile)."""
     marks = run["marks"]
     out = {}
     lo = 0.0
     for ph in PHASES:
         hi = marks.get(PHASE_END[ph])
         out[ph] = {"wall": hi - lo if hi is not None and lo is not None else float("nan")}
-        out[ph].update(compile=0.0, load=0.0, save=0.0, compiles=0, loads=0)
+        out[ph].update(compile=0.0, load=0.0, save=0.0, compiles=0, loads=0, helper=0.0)
         lo = hi
     for r in run["log"]:
         ph = phase_of(r["t0"] - run["t_launch"], marks)
         if ph is None:
+            continue
+        if r.get("pid", run.get("pid")) != run.get("pid"):
+            if r["kind"] == "compile":
+                out[ph]["helper"] += r["self"]
             continue
         out[ph][r["kind"]] += r["self"]
         if r["kind"] in ("compile", "load"):
@@ -336,7 +342,7 @@ def report(results: list[dict], args) -> None:
     )
     env = ", ".join(
         f"{k}={os.environ[k]}"
-        for k in ("NUMBA_NUM_THREADS", "PYTHONDONTWRITEBYTECODE", "NUMBA_OPT")
+        for k in ("NUMBA_NUM_THREADS", "PYTHONDONTWRITEBYTECODE", "NUMBA_OPT", "FSI_PRECOMPILE")
         if k in os.environ
     )
     print(f"sources: {args.sources}" + (f"; environment: {env}" if env else ""))
@@ -362,8 +368,8 @@ def report(results: list[dict], args) -> None:
         )
     print(
         "(s: wall time from the launch to the end of the first step; cpu s: the process's "
-        "user + system time until it was killed there, just after; cpu well below wall: it "
-        "waited for a core)"
+        "user + system time, its helper's included, until it was killed there, just after; "
+        "cpu well below wall: it waited for a core; above: the helper compiled meanwhile)"
     )
     for r in results:
         if "error" in r:
@@ -373,7 +379,7 @@ def report(results: list[dict], args) -> None:
     print("\nwhere the time goes, s (phase wall time; Numba self times within it):")
     print(
         f"{'scene':<20} {'run':<5} {'phase':<11} {'wall':>6} {'compile':>8} {'(n)':>5} "
-        f"{'c.save':>7} {'c.load':>7} {'(n)':>5} {'other':>6}"
+        f"{'c.save':>7} {'c.load':>7} {'(n)':>5} {'other':>6} {'helper':>7}"
     )
     for r in results:
         for kind in ("cold", "warm"):
@@ -384,12 +390,14 @@ def report(results: list[dict], args) -> None:
                 print(
                     f"{r['scene']:<20} {kind:<5} {ph:<11} {_fmt(d['wall'])} "
                     f"{_fmt(d['compile'], 8)} {d['compiles']:>5} {_fmt(d['save'], 7)} "
-                    f"{_fmt(d['load'], 7)} {d['loads']:>5} {_fmt(other)}"
+                    f"{_fmt(d['load'], 7)} {d['loads']:>5} {_fmt(other)} {_fmt(d['helper'], 7)}"
                 )
     print(
         "(compile: Numba compilations, n of them; c.save / c.load: writing / looking up the "
         "Numba cache, n look-ups, the first one also sets up Numba's typing context; other: "
-        "the interpreter, imports, scene set-up, DOLFINx, the step's own work)"
+        "the interpreter, imports, scene set-up, DOLFINx, the step's own work, the wait for "
+        "the helper; helper: the compile s of the helper process fsi.precompile starts, "
+        "meanwhile, on the other core)"
     )
 
     warm_compiles = [(r["scene"], e) for r in results for e in r.get("warm", {}).get("log", [])
@@ -456,6 +464,12 @@ def main(argv=None) -> int:
         help="cold run with empty XDG_CACHE_HOME (FFCx forms) and MPLCONFIGDIR too",
     )
     ap.add_argument("--no-imports", action="store_true", help="skip the -X importtime run")
+    ap.add_argument(
+        "--no-precompile",
+        action="store_true",
+        help="FSI_PRECOMPILE=0: no helper process (fsi.precompile), every kernel compiles on "
+        "its first call, one after the other",
+    )
     ap.add_argument("--json", help="write the raw measurements to this file")
     ap.add_argument("--keep", action="store_true", help="keep the temporary folders")
     ap.add_argument(
@@ -470,6 +484,8 @@ def main(argv=None) -> int:
     bad = [s for s in names if s not in known]
     if bad:
         ap.error(f"unknown scene(s) {', '.join(bad)}; known: {', '.join(known)}")
+    if args.no_precompile:
+        os.environ["FSI_PRECOMPILE"] = "0"  # the launches inherit it; the report prints it
     base_env = {k: v for k, v in os.environ.items() if not k.startswith("FSI_BENCH")}
     args.load = (_load(),)
     snap_root = None

@@ -35,6 +35,12 @@ def build_scene(name: str, **overrides: Any) -> Scene:
         ParameterError: an unknown parameter, a value out of range, or a solid object for a
             scene without a structure or whose surface does not fit the scene.
     """
+    return _build_scene(name, overrides, precompile=False)
+
+
+def _build_scene(name: str, overrides: dict, precompile: bool) -> Scene:
+    """build_scene; with ``precompile`` the cold Numba kernels compile in two processes
+    while the scene is built (:mod:`fsi.precompile`, ``fsi.run``)."""
     mod = scenes.get(name)
     solid = overrides.get("solid")
     if solid is not None and not isinstance(solid, str):
@@ -45,9 +51,19 @@ def build_scene(name: str, **overrides: Any) -> Scene:
                 "scenes with a structure: " + ", ".join(n for n in scenes.SCENES if _takes_solid(n))
             )
         values = resolve(mod.PARAMS, overrides)
-        return mod.build(values, solid=solid)
+        return _build(mod, values, precompile, solid=solid)
     values = resolve(mod.PARAMS, overrides)
-    return mod.build(values)
+    return _build(mod, values, precompile)
+
+
+def _build(mod, values: dict, precompile: bool, **kw) -> Scene:
+    """mod.build(values, **kw), with the cold Numba kernels compiled in two processes
+    meanwhile when ``precompile`` (fsi.precompile)."""
+    if not precompile:
+        return mod.build(values, **kw)
+    from . import precompile as pc
+
+    return pc.build(mod, values, lambda: mod.build(values, **kw))
 
 
 def _takes_solid(name: str) -> bool:
@@ -158,7 +174,7 @@ def run(
         )  # fmt: skip
     if name is None:
         raise ParameterError("fsi.run needs a scene name (or restart=DIR)")
-    scene = build_scene(name, **overrides)
+    scene = _build_scene(name, overrides, precompile=True)
     return runner.run(
         scene, out, progress=progress, checkpoint_interval=checkpoint_interval, stop_at=stop_at
     )

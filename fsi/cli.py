@@ -138,7 +138,12 @@ def cmd_run(args) -> int:
         mod = scenes.get(name)
         runner.mark("scene-imported")
         values = resolve(mod.PARAMS, _overrides(args))
-        scene = mod.build(values)
+        if args.dry_run:
+            scene = mod.build(values)
+        else:
+            from . import precompile
+
+            scene = precompile.build(mod, values, lambda: mod.build(values))
         if args.dry_run:
             from . import dryrun
 

@@ -43,6 +43,8 @@ LEAVES_OUT = [
 ]
 
 
+#: the solvers whose Numba kernels fsi.precompile compiles before the first step
+PRECOMPILE = ("fluid",)
 PARAMS = common.fluid_params(dp=0.01, t_end=1.0, field_interval=0.02) + [
     Param("tank_length", 1.6, "m", "tank length in x", low=0.01, high=100.0),
     Param("tank_height", 0.75, "m", "tank wall height", low=0.01, high=100.0),

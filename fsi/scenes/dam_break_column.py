@@ -73,6 +73,8 @@ _solid = columns.solid_params(
 )  # fmt: skip
 _solid = columns.replace_param(_solid, "section", choices=("square",))
 
+#: the solvers whose Numba kernels fsi.precompile compiles before the first step
+PRECOMPILE = ("fluid", "contact")
 PARAMS = _fluid + _solid + [
     Param("tank_length", 1.6, "m", "tank length (x)", low=0.1, high=100.0),
     Param("tank_width", 0.61, "m", "tank width (y)", low=0.05, high=100.0),

@@ -106,6 +106,8 @@ LEAVES_OUT = [
 ]
 
 
+#: the solvers whose Numba kernels fsi.precompile compiles before the first step
+PRECOMPILE = ("fluid", "contact")
 PARAMS = common.fluid_params(dp=0.02, t_end=1.0, field_interval=0.1) + [
     Param("plate_length", 1.0, "m", "plate span L between the clamped ends (= water width)",
           low=0.0, low_open=True, high=100.0),

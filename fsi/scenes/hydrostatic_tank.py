@@ -29,6 +29,8 @@ LEAVES_OUT = [
 ]
 
 
+#: the solvers whose Numba kernels fsi.precompile compiles before the first step
+PRECOMPILE = ("fluid",)
 PARAMS = common.fluid_params(dp=0.02, t_end=2.0, field_interval=0.1) + [
     Param("tank_width", 0.5, "m", "tank width in x (and y in 3D)", low=0.01, high=100.0),
     Param("water_depth", 0.5, "m", "water depth H", low=0.01, high=100.0),

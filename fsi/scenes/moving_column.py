@@ -75,6 +75,8 @@ _solid = columns.solid_params(
     # -31 N at C = 24 m/s, -83 N at 96 m/s; without: -21.5 / -24.6 N); see README
     cover_floor=True, wall_tension=False,
 )  # fmt: skip
+#: the solvers whose Numba kernels fsi.precompile compiles before the first step
+PRECOMPILE = ("fluid", "contact")
 PARAMS = _fluid + _solid + [
     Param("tank_length", 1.5, "m", "tank length (x)", low=0.1, high=100.0),
     Param("tank_width", 0.3, "m", "tank width (y)", low=0.05, high=100.0),
