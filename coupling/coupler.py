@@ -373,7 +373,8 @@ def run_staggered(
        ``dt_c="first_step"``, the contact's dt_c of eq 33 is set to this dt.
     4. contact forces from the particle positions x^k against the surface at level k
        (:meth:`coupling.contact.PenaltyContact.compute`, fluid particles only).
-    5. ``fluid.add_forces(particle_forces)``: the contact forces join the level-k rates.
+    5. ``fluid.add_forces(force, particle_index)``: the contact forces (on the particles in
+       contact) join the level-k rates.
     6. ``solid.apply_surface_forces(node_forces)``: the reaction, held during the advance.
     7. ``fluid.advance(dt)``: leap-frog to k+1 (then the fluid's guards).
     8. ``solid.advance(dt)`` (policy "global"), or (policy "subcycle") n sub-steps
@@ -579,7 +580,7 @@ def run_staggered(
         res = summed(res)  # every rank's share (a fluid divided over MPI ranks)
         t2 = _time.perf_counter()
         # 5.-6. the forces both ways
-        fluid.add_forces(res.particle_forces)
+        fluid.add_forces(res.force, res.particle_index)  # the particles in contact only
         solid.apply_surface_forces(res.node_forces)
         # 7. fluid to level k+1
         t3 = _time.perf_counter()

@@ -417,9 +417,10 @@ class DistributedFluid:
 
         return float(self.comm.allreduce(self.local.stable_dt(), op=MPI.MIN))
 
-    def add_forces(self, forces: np.ndarray) -> None:
-        """Forces (n_local, dim) in N on this rank's particles."""
-        self.local.add_forces(forces)
+    def add_forces(self, forces: np.ndarray, index: np.ndarray | None = None) -> None:
+        """Forces in N on this rank's particles: (n_local, dim), or (c, dim) on the local
+        particles ``index`` (c,) (see FluidSolver.add_forces)."""
+        self.local.add_forces(forces, index)
 
     def advance(self, dt: float) -> None:
         """Leap-frog of every rank's particles to k+1, the guards across ranks, migration."""

@@ -3,7 +3,7 @@
 Verbs (what a coupler uses)::
 
     fluid.compute_rates()      # neighbour search, halo images, EOS, rates at level k
-    fluid.add_forces(f)        # extra forces (N, dim) in N on the local particles (contact)
+    fluid.add_forces(f, idx)   # extra forces (c, dim) in N on local particles idx (contact)
     dt = fluid.stable_dt()     # eq 35 candidates (no beta applied)
     fluid.advance(dt)          # leap-frog to level k+1, then the guards
 
@@ -481,13 +481,31 @@ class FluidSolver:
         """Velocity (N, dim) at which the last rates were evaluated, m/s."""
         return self._v_pred
 
-    def add_forces(self, forces: np.ndarray) -> None:
-        """Add forces (N, dim) in N to the fluid particles' accelerations (a += f / m)."""
+    def add_forces(self, forces: np.ndarray, index: np.ndarray | None = None) -> None:
+        """Add forces in N to the fluid particles' accelerations (a += f / m).
+
+        Args:
+            forces: (N, dim) on every particle, or with ``index`` (c, dim) on particles
+                ``index`` (c,) only (a contact's few hundred: the dense form's masked
+                passes over all N particles cost 14 ms a step at 170,000 particles; a
+                particle listed twice gets both).
+            index: None, or the particles the rows of ``forces`` act on.
+
+        Walls get no force (they are not integrated).
+        """
         s = self.state
-        fl = s.kind == FLUID
-        s.acc[fl] += forces[fl] / s.m[fl, None]
+        if index is None:
+            fl = s.kind == FLUID
+            s.acc[fl] += forces[fl] / s.m[fl, None]
+            self._ext_power += float(np.sum(forces[fl] * self._v_pred[fl]))
+        else:
+            index = np.asarray(index, dtype=np.int64)
+            forces = np.asarray(forces, dtype=np.float64).reshape(index.shape[0], s.x.shape[1])
+            keep = s.kind[index] == FLUID
+            i, f = index[keep], forces[keep]
+            np.add.at(s.acc, i, f / s.m[i, None])
+            self._ext_power += float(np.sum(f * self._v_pred[i]))
         self._limits = None
-        self._ext_power += float(np.sum(forces[fl] * self._v_pred[fl]))
 
     def stable_dt(self) -> float:
         """min of the eq 35 candidates at level k (no beta), s.

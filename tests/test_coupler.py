@@ -47,9 +47,13 @@ class FakeFluid:
             order = np.arange(s.x.shape[0])[::-1]
             s.x, s.m, s.kind, s.pid = s.x[order], s.m[order], s.kind[order], s.pid[order]
 
-    def add_forces(self, f):
+    def add_forces(self, f, index=None):
+        # the coupler passes the particles in contact only; kept here per particle
         self.log.append("fluid.add_forces")
-        self.forces.append((self.state.pid.copy(), np.array(f, copy=True)))
+        dense = np.array(f, copy=True) if index is None else np.zeros_like(self.state.x)
+        if index is not None:
+            np.add.at(dense, np.asarray(index), np.asarray(f))
+        self.forces.append((self.state.pid.copy(), dense))
 
     def stable_dt(self):
         self.log.append("fluid.stable_dt")

@@ -96,3 +96,40 @@ def test_stable_dt_from_the_rates_pass_equals_a_pass_of_its_own():
         0.25 * cfg.h / cmax, 0.25 * np.sqrt(cfg.h / amax), 0.125 * cfg.h**2 * 1000.0 / cfg.viscosity
     )
     assert solver.stable_dt() != before
+
+
+def test_forces_on_a_few_particles_equal_the_dense_form():
+    # the coupler passes the contact forces of the particles in contact only: the
+    # accelerations must be those of the dense (N, dim) form bit for bit, walls get
+    # nothing, the external power the same to rounding, and a particle listed twice gets both
+    eos = EOSParams(name="tait", rho0=1000.0, sound_speed=20.0)
+    lo, hi = np.zeros(3), np.array([0.4, 0.12, 0.3])
+    fluid = setup.block(lo, [6 * DP, 4 * DP, 8 * DP], DP)
+    walls = box_walls(lo, hi, DP, 3, open_sides=("z+",))
+    cfg = FluidConfig(dim=3, dp=DP, eos=eos, gravity=9.81, domain_lo=lo - 0.1, domain_hi=hi + 0.1)
+    solvers = []
+    for _ in range(2):
+        state = setup.at_rest(fluid, walls, 1, DP, eos, 9.81, 0.0, [(lo, np.array([6, 4, 8]) * DP)])
+        solver = FluidSolver(cfg, state)
+        solver.step()
+        solver.compute_rates()
+        solvers.append(solver)
+    dense_s, sparse_s = solvers
+    s = dense_s.state
+    rng = np.random.default_rng(3)
+    wall = int(np.flatnonzero(s.kind != 0)[0])
+    idx = np.concatenate([rng.choice(np.flatnonzero(s.kind == 0), 20, replace=False), [wall]])
+    f = rng.normal(size=(idx.size, 3)) * 1e-3
+    dense = np.zeros_like(s.x)
+    dense[idx] = f
+    acc0 = s.acc.copy()
+    dense_s.add_forces(dense)
+    sparse_s.add_forces(f, idx)
+    assert np.array_equal(dense_s.state.acc, sparse_s.state.acc)
+    assert np.array_equal(sparse_s.state.acc[wall], acc0[wall])
+    assert sparse_s._ext_power == pytest.approx(dense_s._ext_power, rel=1e-12, abs=1e-300)
+    assert sparse_s._ext_power != 0.0
+    k = idx[0]
+    sparse_s.add_forces(np.vstack([f[:1], f[:1]]), np.array([k, k]))
+    step = f[0] / sparse_s.state.m[k]
+    assert np.allclose(sparse_s.state.acc[k] - dense_s.state.acc[k], 2 * step, rtol=1e-12)
