@@ -95,7 +95,7 @@ def mirror_ghosts(x, v, planes, support: float):
     src = np.arange(x.shape[0])
     xa, va = x, v
     all_src, all_x, all_v = [], [], []
-    for pl in planes:
+    for k, pl in enumerate(planes):
         dist = pl.side * (xa[:, pl.axis] - pl.position)
         sel = np.nonzero(dist < support)[0]
         xg = xa[sel].copy()
@@ -105,10 +105,13 @@ def mirror_ghosts(x, v, planes, support: float):
         all_src.append(src[sel])
         all_x.append(xg)
         all_v.append(vg)
-        # images of this plane are mirrored again by the next planes (corners)
-        src = np.concatenate([src, src[sel]])
-        xa = np.concatenate([xa, xg])
-        va = np.concatenate([va, vg])
+        if k + 1 < len(planes):
+            # images of this plane are mirrored again by the next planes (corners); after
+            # the last plane the copies of every particle would serve nothing (1-1.5 ms a
+            # step at 170,000 particles)
+            src = np.concatenate([src, src[sel]])
+            xa = np.concatenate([xa, xg])
+            va = np.concatenate([va, vg])
     if not all_src:
         dim = x.shape[1]
         return np.zeros(0, dtype=np.int64), np.zeros((0, dim)), np.zeros((0, dim))

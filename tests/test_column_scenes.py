@@ -505,3 +505,42 @@ def test_moving_column_gauges_on_two_ranks_match_serial(tmp_path):
         scale = np.abs(h1[k]).max()
         assert scale > 0.0
         np.testing.assert_allclose(h2[k], h1[k], rtol=0, atol=1e-9 * scale, err_msg=k)
+
+
+def test_velocity_probe_is_the_shepard_mean_of_the_fluid_in_reach():
+    # a jittered lattice with v_x = a x round the probe, wall particles (kind 1) racing past
+    # it: the gauge must be the kernel-weighted mean over the fluid particles within the
+    # support (computed here over every pair, to rounding), close to a x_probe (a linear
+    # field), and NaN where no fluid is in reach
+    from types import SimpleNamespace
+
+    from fluid_sph.kernels import SUPPORT, kernel_id, w
+
+    dp, h = 0.01, 0.012
+    g = np.arange(-6, 7) * dp
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3) + [0.8, 0.0, 0.03]
+    n = x.shape[0]
+    x += np.random.default_rng(5).uniform(-0.4 * dp, 0.4 * dp, size=x.shape)  # every distance
+    kind = np.zeros(n, dtype=np.int8)
+    kind[::7] = 1
+    v = np.zeros((n, 3))
+    v[:, 0] = 2.0 * x[:, 0]
+    v[kind == 1] = 50.0
+    rho = 1000.0 + np.arange(n) % 5
+    m = np.full(n, 1000.0 * dp**3)
+    support = float(SUPPORT[kernel_id("cubic")]) * h
+    fluid = SimpleNamespace(
+        state=SimpleNamespace(x=x, v=v, m=m, rho=rho, kind=kind),
+        cfg=SimpleNamespace(support=support, h=h, kernel="cubic", dim=3),
+    )
+    point = x[n // 2].copy()
+    got = columns.shepard_velocity(fluid, point)
+    r = np.linalg.norm(x - point, axis=1)
+    sel = (r < support) & (kind == 0)
+    wk = w(r[sel], h, "cubic", 3) * m[sel] / rho[sel]
+    ref = (wk[:, None] * v[sel]).sum(axis=0) / wk.sum()
+    assert np.allclose(got, ref, rtol=1e-13, atol=1e-15)
+    # Shepard's mean of a linear field is a times the weighted mean position: within the
+    # jitter (0.4 dp) of the probe
+    assert abs(got[0] - 2.0 * point[0]) < 2.0 * 0.4 * dp
+    assert np.all(np.isnan(columns.shepard_velocity(fluid, point + [1.0, 0.0, 0.0])))

@@ -139,3 +139,33 @@ def test_chunked_counting_sort_equals_the_serial_one(n_chunks):
     order, start = nb.counting_sort_chunked(keys, n_cells, n_chunks)
     np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
     np.testing.assert_array_equal(start, np.r_[0, np.cumsum(np.bincount(keys, minlength=n_cells))])
+
+
+@pytest.mark.parametrize("n_planes", [1, 2])
+def test_mirror_ghosts_image_every_particle_within_a_support_and_the_corner(n_planes):
+    # one plane: the images of the particles within one support of it; two planes: the
+    # second mirrors the first's images too (the corner), built here particle by particle
+    from fluid_sph.boundaries import SymmetryPlane, mirror_ghosts
+
+    rng = np.random.default_rng(11)
+    x = rng.uniform(0.0, 0.3, size=(400, 3))
+    v = rng.normal(size=(400, 3))
+    planes = (SymmetryPlane(1, 0.0, 1), SymmetryPlane(0, 0.0, 1))[:n_planes]
+    support = 0.05
+    src, xg, vg = mirror_ghosts(x, v, planes, support)
+    pool = [(i, x[i], v[i]) for i in range(x.shape[0])]
+    ref = []
+    for pl in planes:
+        new = []
+        for i, p, u in pool:
+            if pl.side * (p[pl.axis] - pl.position) < support:
+                p, u = p.copy(), u.copy()
+                p[pl.axis] = 2.0 * pl.position - p[pl.axis]
+                u[pl.axis] = -u[pl.axis]
+                new.append((i, p, u))
+        ref += new
+        pool += new
+    assert src.tolist() == [i for i, _, _ in ref]
+    assert np.array_equal(xg, np.array([p for _, p, _ in ref]))
+    assert np.array_equal(vg, np.array([u for _, _, u in ref]))
+    assert (n_planes == 2) == any(np.all(p[:2] < 0.0) for _, p, _ in ref)  # corner images
