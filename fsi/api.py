@@ -73,7 +73,8 @@ def _takes_solid(name: str) -> bool:
         return False
 
 
-def restart_scene(run_dir, name: str | None = None, **overrides: Any):
+def restart_scene(run_dir, name: str | None = None, *, _precompile: bool = False,
+                  **overrides: Any):  # fmt: skip
     """The scene of the checkpoint in ``run_dir``, built from its stored parameters.
 
     Args:
@@ -83,6 +84,8 @@ def restart_scene(run_dir, name: str | None = None, **overrides: Any):
             thresholds ``density_min``, ``density_max``, ``energy_growth`` (each validated
             as for a new run; see :data:`fsi.checkpoint.RESTART_PARAMS`), and ``solid=``
             the same user's solid object when the run coupled one.
+        _precompile: compile the cold Numba kernels in two processes while the scene is
+            built (:mod:`fsi.precompile`; what ``fsi run --restart`` and ``fsi.run`` do).
 
     Returns:
         (Scene, fsi.checkpoint.Checkpoint).
@@ -126,7 +129,8 @@ def restart_scene(run_dir, name: str | None = None, **overrides: Any):
         params["t_end"] = t_end
     params.update(guards)
     try:
-        scene = build_scene(ck.scene, **params, **({"solid": solid} if user else {}))
+        kw = dict(params, **({"solid": solid} if user else {}))
+        scene = _build_scene(ck.scene, kw, precompile=_precompile)
     except ParameterError as exc:
         raise checkpoint.CheckpointError(
             f"the scene {ck.scene!r} cannot be built from the parameters of {ck.path}: {exc}"
@@ -162,7 +166,7 @@ def run(
         fsi.run("dam-break-column", solid=MySpringColumn(...), t_end=0.5)
     """
     if restart is not None:
-        scene, ck = restart_scene(restart, name, **overrides)
+        scene, ck = restart_scene(restart, name, _precompile=True, **overrides)
         run_dir = pathlib.Path(restart)
         if out is not None and pathlib.Path(out).resolve() != run_dir.resolve():
             raise checkpoint.CheckpointError(

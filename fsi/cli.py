@@ -127,7 +127,9 @@ def cmd_run(args) -> int:
 
         if args.dry_run:
             raise ParameterError("--dry-run and --restart do not go together")
-        scene, ck = api.restart_scene(args.restart, args.scene, **_overrides(args))
+        scene, ck = api.restart_scene(
+            args.restart, args.scene, _precompile=True, **_overrides(args)
+        )
         out = pathlib.Path(args.restart)
         if args.out and pathlib.Path(args.out).resolve() != out.resolve():
             raise ParameterError(
