@@ -128,14 +128,18 @@ class Precompile:
         self.seconds = time.perf_counter() - self._t0
 
     def cancel(self) -> None:
-        """Stop the helper (the scene could not be built)."""
+        """Stop the helper (the scene could not be built; harmless once it has ended)."""
         self._proc.kill()
         self.helper_rc = self._proc.wait()
 
-    def summary(self) -> dict:
-        """What was compiled where, for the run's summary."""
-        return {"here": self.here, "helper": self.helper, "seconds": self.seconds,
-                "helper_rc": self.helper_rc}  # fmt: skip
+    def note(self) -> str:
+        """One line for the run's summary (``notes``): what was compiled where, how long."""
+        rc = "" if self.helper_rc == 0 else f"; the helper exited with {self.helper_rc}"
+        return (
+            f"cold start: {len(self.here) + len(self.helper)} Numba kernels compiled in 2 "
+            f"processes ({len(self.helper)} by the helper) in {self.seconds:.1f} s with the "
+            f"scene's build (fsi.precompile{rc})"
+        )
 
 
 def _enabled() -> bool:
@@ -201,12 +205,15 @@ def build(module, values: dict, build_fn, log=sys.stderr):
           "cached for later runs) ...", file=log, flush=True)  # fmt: skip
     try:
         scene = build_fn()
-    except BaseException:
+        pre.finish()
+    except BaseException:  # a bad scene or Ctrl-C: no helper left running
         pre.cancel()
         raise
-    pre.finish()
     ok = "" if pre.helper_rc == 0 else f" (the helper exited with {pre.helper_rc})"
     print(f"[fsi] ... built and compiled in {pre.seconds:.1f} s{ok}", file=log, flush=True)
+    notes = getattr(scene, "notes", None)
+    if isinstance(notes, list):
+        notes.append(pre.note())
     return scene
 
 

@@ -2,6 +2,7 @@
 the split keeps one function's signatures in one process, and the helper process fills
 the Numba cache that another process then loads without compiling."""
 
+import io
 import json
 import os
 import subprocess
@@ -96,6 +97,39 @@ def test_the_helper_fills_the_cache_another_process_loads(tmp_path):
     assert _python(call, env) == [True, True, 1, 0, 1]
 
 
+def test_a_build_that_fails_stops_the_helper_and_one_that_works_notes_it(monkeypatch):
+    # a stand-in helper (a sleeping process) for a scene whose build raises: the error comes
+    # through and no helper is left running; a build that works waits for it and notes it
+    def fake(module, values):
+        proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+        return precompile.Precompile([], [], [], proc)
+
+    monkeypatch.setattr(precompile, "for_scene", fake)
+    started = []
+    real_init = precompile.Precompile.__init__
+
+    def spy(self, *a):
+        real_init(self, *a)
+        started.append(self)
+
+    monkeypatch.setattr(precompile.Precompile, "__init__", spy)
+
+    def bad():
+        raise fsi.ParameterError("parameter 'dp' = -1 m is outside the allowed range")
+
+    with pytest.raises(fsi.ParameterError, match="'dp' = -1"):
+        precompile.build(None, {}, bad, log=io.StringIO())
+    assert started[0]._proc.poll() is not None  # killed, not left sleeping
+    fast = subprocess.Popen([sys.executable, "-c", "pass"])
+    monkeypatch.setattr(
+        precompile, "for_scene", lambda m, v: precompile.Precompile([], [], [], fast)
+    )
+    from types import SimpleNamespace
+
+    scene = precompile.build(None, {}, lambda: SimpleNamespace(notes=[]), log=io.StringIO())
+    assert scene.notes[0].startswith("cold start: 0 Numba kernels compiled in 2 processes")
+
+
 def test_off_switch_and_scenes_without_a_fluid(monkeypatch):
     monkeypatch.setenv(precompile.ENV, "0")
     assert precompile.start(3, contact=True) is None
@@ -124,4 +158,6 @@ def test_cold_run_with_the_helper_equals_one_without(tmp_path):
             flag == "1"
         )
         hist[tag] = (out / "history.csv").read_text()
+        notes = json.loads((out / "summary.json").read_text())["notes"]
+        assert any(n.startswith("cold start:") for n in notes) == (flag == "1"), notes
     assert hist["split"] == hist["serial"]
