@@ -499,8 +499,13 @@ class FluidSolver:
             s.acc[fl] += forces[fl] / s.m[fl, None]
             self._ext_power += float(np.sum(forces[fl] * self._v_pred[fl]))
         else:
-            index = np.asarray(index, dtype=np.int64)
-            forces = np.asarray(forces, dtype=np.float64).reshape(index.shape[0], s.x.shape[1])
+            index = np.asarray(index, dtype=np.int64).ravel()
+            forces = np.asarray(forces, dtype=np.float64)
+            if forces.shape != (index.shape[0], s.x.shape[1]):
+                raise ValueError(
+                    f"forces must have shape ({index.shape[0]}, {s.x.shape[1]}) for "
+                    f"{index.shape[0]} indices, got {forces.shape}"
+                )
             keep = s.kind[index] == FLUID
             i, f = index[keep], forces[keep]
             np.add.at(s.acc, i, f / s.m[i, None])

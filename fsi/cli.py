@@ -141,16 +141,13 @@ def cmd_run(args) -> int:
         runner.mark("scene-imported")
         values = resolve(mod.PARAMS, _overrides(args))
         if args.dry_run:
-            scene = mod.build(values)
-        else:
-            from . import precompile
-
-            scene = precompile.build(mod, values, lambda: mod.build(values))
-        if args.dry_run:
             from . import dryrun
 
-            print(dryrun.estimate(scene, log=sys.stderr).text())
+            print(dryrun.estimate(mod.build(values), log=sys.stderr).text())
             return 0
+        from . import precompile
+
+        scene = precompile.build(mod, values, lambda: mod.build(values))
         out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / name
     import signal
 

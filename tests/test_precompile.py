@@ -57,8 +57,9 @@ def test_split_keeps_a_function_together_and_balances():
     assert {7, 8, 9} <= set(here) or {7, 8, 9} <= set(there)
     t_here = sum(costs[i] for i in here)
     t_there = 1.5 + sum(costs[i] for i in there)
-    # greedy largest-first: the two finish within the largest item placed last of each other
-    assert abs(t_here - t_there) <= 1.5
+    # each group goes to the process that is behind, so after the last (smallest) group,
+    # 1.0 s, the two end within that much of each other
+    assert abs(t_here - t_there) <= 1.0
     # the largest kernel starts at once in this process, the helper takes the next
     assert 0 in here and 1 in there
 

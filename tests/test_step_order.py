@@ -133,3 +133,5 @@ def test_forces_on_a_few_particles_equal_the_dense_form():
     sparse_s.add_forces(np.vstack([f[:1], f[:1]]), np.array([k, k]))
     step = f[0] / sparse_s.state.m[k]
     assert np.allclose(sparse_s.state.acc[k] - dense_s.state.acc[k], 2 * step, rtol=1e-12)
+    with pytest.raises(ValueError, match=r"forces must have shape \(2, 3\)"):
+        sparse_s.add_forces(f[:3], idx[:2])

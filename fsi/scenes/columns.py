@@ -324,8 +324,8 @@ def shepard_velocity(fluid, point: np.ndarray) -> np.ndarray:
     c = np.flatnonzero((np.abs(s.x[:, 0] - point[0]) < cfg.support) & (s.kind == 0))
     d = s.x[c] - point
     r2 = np.einsum("ij,ij->i", d, d)
-    idx = c[r2 < cfg.support**2]
-    r2 = r2[r2 < cfg.support**2]
+    near = r2 < cfg.support**2
+    idx, r2 = c[near], r2[near]
     wk = kernel_w(np.sqrt(r2), cfg.h, cfg.kernel, cfg.dim) * s.m[idx] / s.rho[idx]
     sums = total(np.concatenate([(wk[:, None] * s.v[idx]).sum(axis=0), [wk.sum()]]))
     if sums[-1] <= 0:
