@@ -187,7 +187,12 @@ def alone(a) -> None:
     from fsi.dryrun import cpu_model
 
     print(f"CPU: {cpu_model()}; one process, one thread; 3D dam break, dp {a.dp} m")
-    full = api.build_scene("dam-break", dim=3, dp=a.dp, t_end=10.0).fluid
+    built = api.build_scene("dam-break", dim=3, dp=a.dp, t_end=10.0).fluid
+    # the serial solver on one thread too (by default it takes every core for this size)
+    cfg1 = dataclasses.replace(built.cfg, domain_lo=tuple(built.domain_lo),
+                               domain_hi=tuple(built.domain_hi), threads=1)  # fmt: skip
+    full = FluidSolver(cfg1, built.state)
+    full.c_ref = built.c_ref
     full.update_eos()
     s, support = full.state, full.cfg.support
     # the cut DistributedFluid takes on 2 ranks (the same histogram, without the reductions)
@@ -203,9 +208,7 @@ def alone(a) -> None:
         halo = HaloBatch(x=s.x[near].copy(), v=s.v[near].copy(), rho=s.rho[near].copy(),
                          p=s.p[near].copy(), c=s.c[near].copy(), m=s.m[near].copy(),
                          kind=s.kind[near].copy())  # fmt: skip
-        cfg = dataclasses.replace(full.cfg, domain_lo=tuple(full.domain_lo),
-                                  domain_hi=tuple(full.domain_hi), threads=1)  # fmt: skip
-        local = FluidSolver(cfg, _subset(s, mine))
+        local = FluidSolver(cfg1, _subset(s, mine))
         local.c_ref = full.c_ref
         local.set_halo_provider(lambda *_, h=halo: h)  # a halo frozen at the start
         ranks.append((local, mine, near))
