@@ -4,7 +4,7 @@ gets from the second thread.
 Two figures for one scene (the README quotes both for the 3D dam break at dp 0.012 m and
 the dam-break column at A2, dp 0.0075 m):
 
-* the model: each tile of a colour of ``fluid_sph.rates._rates_pairs`` weighed by its fluid
+* the model: each tile of a colour of ``fluid_sph.rates._pairs_loop`` weighed by its fluid
   entries + 0.45 x its wall entries (the decomposition's boundary weight), summed over the
   six colours, split over T threads (a) in equal counts of tiles, as numba's OpenMP layer
   splits a prange over the tiles, and (b) by load, as ``rates.split_by_load`` does now. It

@@ -20,6 +20,16 @@ import numba
 import numpy as np
 
 from . import eos, integrator, neighbours, rates
+from .kernels import kernel_id
+
+#: the kernels a scene's build calls, before its first step: the particle set-up's EOS
+#: inversion for the initial densities (``fluid_sph.setup``) and the solver's construction
+#: (the reference sound speed, the first pressures: ``FluidSolver.__init__``)
+SETUP = (
+    "fluid_sph.eos._invert",
+    "fluid_sph.eos.pressure_and_sound_speed",
+    "fluid_sph.eos.sound_speed_one",
+)
 
 
 def _types(*args) -> tuple:
@@ -35,8 +45,9 @@ def _entry(name: str, dispatcher, argtypes: tuple, cost_s: float) -> tuple:
     return (name, dispatcher, argtypes, cost_s)
 
 
-def step_kernels(dim: int) -> list[tuple]:
-    """The kernels of a fluid step (search, EOS, rates, leap-frog) in ``dim`` = 2 or 3.
+def step_kernels(dim: int, kernel: str = "cubic") -> list[tuple]:
+    """The kernels of a fluid step (search, EOS, rates, leap-frog) in ``dim`` = 2 or 3, with
+    the pair loop of the smoothing kernel ``kernel`` ("cubic", "quartic", "wendland").
 
     Returns:
         A list of ``(name, dispatcher, argtypes, cost_s)`` (see :func:`_entry`), with the argument types of ``FluidSolver``'s calls
@@ -45,6 +56,7 @@ def step_kernels(dim: int) -> list[tuple]:
     """
     if dim not in (2, 3):
         raise ValueError(f"dim = {dim!r} is not one of (2, 3)")
+    k = kernel_id(kernel)
     n = 4
     x = np.zeros((n, dim))  # positions, velocities, accelerations: (N, dim) float64, C order
     f = np.zeros(n)  # per-particle float64 fields: m, rho, e, p, c, drho, de
@@ -115,11 +127,11 @@ def step_kernels(dim: int) -> list[tuple]:
             3.4,
         ),  # fmt: skip
     ]
-    grid = (X, Y, Z, FL, R, A, active, dim, idx, v3, 1.0, counts, 1, 1, 1.0, pc)
+    grid = (X, Y, Z, FL, R, A, active, dim, idx, v3, 1.0, counts, 1, 1.0, pc)
     if dim == 3:
-        ks.append(
-            _entry("fluid_sph.rates._rates_pairs", rates._rates_pairs, _types(*grid, 1), 13.0)
-        )
+        loop = rates.RATES_PAIRS[k]
+        ks.append(_entry(f"fluid_sph.rates._rates_pairs_{k}", loop, _types(*grid, 1), 9.0))
     else:
-        ks.append(_entry("fluid_sph.rates._rates_gather", rates._rates_gather, _types(*grid), 5.0))
+        loop = rates.RATES_GATHER[k]
+        ks.append(_entry(f"fluid_sph.rates._rates_gather_{k}", loop, _types(*grid), 3.5))
     return ks

@@ -35,9 +35,9 @@ Implementation (for speed; the physics is that of the plain gather loop in
 1. Every term above is antisymmetric or symmetric in (i, j), so in 3D each pair is
    evaluated once and added to both particles (half-shell search): from particle i, the
    cell rows ahead of it (dz > 0; dz = 0 and dy > 0) and, in its own row, the entries
-   after it (``_rates_pairs``). In 2D, at about 20 neighbours, the gather form is faster:
+   after it (``_pairs_loop``). In 2D, at about 20 neighbours, the gather form is faster:
    each particle sums over all its neighbours and writes only its own entries
-   (``_rates_gather``). Both share the per-pair arithmetic (``_pair``).
+   (``_gather_loop``). Both share the per-pair arithmetic (``_pair``).
 2. In 3D, races are excluded by colouring, not locks: a pair reaches at most ``reach``
    cell layers ahead in z and ``reach`` to either side in y, so tiles of ``reach``
    layers in z by ``reach`` rows in y, taken in 6 colours (z-tile mod 2, y-tile mod 3),
@@ -404,7 +404,7 @@ def _cell_of(xi, yi, zi, origin, inv, counts, dim):
 
 @njit(cache=True)
 def _tile(t, p_out, p_in, ni, c_inner, reach, dim, nzc, ny):
-    """Cell rows [za, zb) x [ya, yb) of task t in the colour (p_out, p_in) of _rates_pairs."""
+    """Cell rows [za, zb) x [ya, yb) of task t in the colour (p_out, p_in) of _pairs_loop."""
     so = p_out + 2 * (t // ni)
     si = p_in + c_inner * (t % ni)
     if dim == 3:
@@ -456,13 +456,14 @@ def split_by_load(load, parts):
     return b
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
-                 kernel, s2, pc, parts):  # fmt: skip
+@njit(inline="always")
+def _pairs_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts,
+                reach, s2, pc, parts):  # fmt: skip
     """The sums A of the packed particles in the symmetric form: each pair once, tiles in
-    colours (3D). s2: support^2, pc: the pair constants of _pair_constants, parts: the
-    threads (numba.get_num_threads() of the caller: read inside, it keeps the kernel out of
-    Numba's cache).
+    colours (3D). kernel: the kernel id, a constant in the function this is inlined into
+    (``_rates_pairs_<kernel>``, see ``RATES_PAIRS``), s2: support^2, pc: the pair constants
+    of _pair_constants, parts: the threads (numba.get_num_threads() of the caller: read
+    inside, it keeps the kernel out of Numba's cache).
 
     Pairs of two inactive entries (halo or symmetry images, whose rates are not written)
     are skipped: on two ranks of a 3D dam break they were 7.6 % of all pairs.
@@ -577,13 +578,8 @@ def _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, count
                                 X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
                                 _NO_SELF, xi, yi, zi, s2, buf, m,
                             )  # fmt: skip
-                            # the kernel id as a literal: one compiled loop per kernel (_pair)
-                            if kernel == 0:
-                                ax, ay, az, dr, den = _pair_terms(0, R, buf, m, i, pc, G, T)
-                            elif kernel == 1:
-                                ax, ay, az, dr, den = _pair_terms(1, R, buf, m, i, pc, G, T)
-                            else:
-                                ax, ay, az, dr, den = _pair_terms(2, R, buf, m, i, pc, G, T)
+                            # the kernel id a constant: one compiled loop per kernel (_pair)
+                            ax, ay, az, dr, den = _pair_terms(kernel, R, buf, m, i, pc, G, T)
                             A[i, 0] += ax
                             A[i, 1] += ay
                             A[i, 2] += az
@@ -592,11 +588,12 @@ def _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, count
                             _scatter(A, buf, m, T, R[_NR * i + _M], w)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
-                  kernel, s2, pc):  # fmt: skip
+@njit(inline="always")
+def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts,
+                 reach, s2, pc):  # fmt: skip
     """The sums A of the active packed particles in the gather form: each particle sums
-    over all its neighbours and writes only its own entries (2D)."""
+    over all its neighbours and writes only its own entries (2D). kernel: as in
+    :func:`_pairs_loop` (``RATES_GATHER``)."""
     n = A.shape[0]
     inv = 1.0 / cell
     eps = 1e-7 * cell
@@ -634,17 +631,63 @@ def _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, coun
                         X, Y, Z, FL, wall_i, active, False, lo, hi, uint64(i), xi, yi, zi, s2,
                         buf, m,
                     )  # fmt: skip
-            if kernel == 0:  # the kernel id as a literal (see _pair)
-                ax, ay, az, dr, den = _pair_sums(0, R, buf, m, i, pc)
-            elif kernel == 1:
-                ax, ay, az, dr, den = _pair_sums(1, R, buf, m, i, pc)
-            else:
-                ax, ay, az, dr, den = _pair_sums(2, R, buf, m, i, pc)
+            ax, ay, az, dr, den = _pair_sums(kernel, R, buf, m, i, pc)  # a constant (_pair)
             A[i, 0] = ax
             A[i, 1] = ay
             A[i, 2] = az
             A[i, 3] = dr
             A[i, 4] = 0.5 * den
+
+
+# One compiled loop per kernel, each with only its own pair terms: a first run compiles the
+# kernel it uses (about 7.5 s of CPU for the 3D loop on an AMD EPYC), not all three (10.8 s
+# when the id was a run-time argument with a branch per kernel). The loops are inlined at
+# Numba's IR level, so their prange is each wrapper's.
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_pairs_0(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                   s2, pc, parts):  # fmt: skip
+    _pairs_loop(0, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                s2, pc, parts)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_pairs_1(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                   s2, pc, parts):  # fmt: skip
+    _pairs_loop(1, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                s2, pc, parts)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_pairs_2(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                   s2, pc, parts):  # fmt: skip
+    _pairs_loop(2, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                s2, pc, parts)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_gather_0(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                    s2, pc):  # fmt: skip
+    _gather_loop(0, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                 s2, pc)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_gather_1(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                    s2, pc):  # fmt: skip
+    _gather_loop(1, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                 s2, pc)  # fmt: skip
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _rates_gather_2(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                    s2, pc):  # fmt: skip
+    _gather_loop(2, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
+                 s2, pc)  # fmt: skip
+
+
+#: the 3D symmetric loop and the 2D gather loop of each kernel id (kernels.kernel_id)
+RATES_PAIRS = (_rates_pairs_0, _rates_pairs_1, _rates_pairs_2)
+RATES_GATHER = (_rates_gather_0, _rates_gather_1, _rates_gather_2)
 
 
 def _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0):
@@ -663,11 +706,11 @@ def _sums(X, Y, Z, FL, R, A, active, dim, cell_start, grid, kernel, support, pc)
     origin, cell, counts, reach = grid
     s2 = float(support) * float(support)
     if dim == 3:
-        _rates_pairs(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
-                     kernel, s2, pc, numba.get_num_threads())  # fmt: skip
+        RATES_PAIRS[kernel](X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts,
+                            reach, s2, pc, numba.get_num_threads())  # fmt: skip
     else:
-        _rates_gather(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
-                      kernel, s2, pc)  # fmt: skip
+        RATES_GATHER[kernel](X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts,
+                             reach, s2, pc)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

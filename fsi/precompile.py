@@ -36,12 +36,13 @@ MIN_COLD_S = 3.0
 _ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
-def kernels(dim: int, contact: bool) -> list[tuple]:
+def kernels(dim: int, contact: bool, kernel: str = "cubic") -> list[tuple]:
     """The first step's kernels, ``(name, dispatcher, argtypes, cost_s)`` each: the fluid's
-    in ``dim`` (2 or 3), and the contact's when ``contact``."""
+    in ``dim`` (2 or 3) with the smoothing kernel ``kernel``, and the contact's when
+    ``contact``."""
     from fluid_sph.precompile import step_kernels
 
-    ks = step_kernels(dim)
+    ks = step_kernels(dim, kernel)
     if contact:
         from coupling.precompile import contact_kernels
 
@@ -64,13 +65,15 @@ def cached(dispatcher, argtypes) -> bool:
 
 
 def split(costs: list[float], groups: list | None = None,
-          helper_start: float = HELPER_START_S) -> tuple[list, list]:  # fmt: skip
+          helper_start: float = HELPER_START_S, pinned=()) -> tuple[list, list]:  # fmt: skip
     """Indices of the kernels for this process and for the helper.
 
     Entries with the same ``groups`` key (one dispatcher's signatures) stay together: two
     processes writing different signatures of one function to Numba's cache at once could
-    leave its index naming the other's data file. Largest group first, each to the process
-    that is free sooner (the helper starts ``helper_start`` s late).
+    leave its index naming the other's data file. The ``pinned`` indices (and their groups)
+    stay here: the scene's build calls them, here, before a helper would have them cached,
+    so given to the helper they would compile twice. Then the largest group first, each to
+    the process that is free sooner (the helper starts ``helper_start`` s late).
     """
     keys = list(range(len(costs))) if groups is None else groups
     members: dict = {}
@@ -78,7 +81,12 @@ def split(costs: list[float], groups: list | None = None,
         members.setdefault(k, []).append(i)
     here, there = [], []
     t_here, t_there = 0.0, helper_start
-    for idx in sorted(members.values(), key=lambda m: -sum(costs[i] for i in m)):
+    pinned_keys = {keys[i] for i in pinned}
+    for k in pinned_keys:
+        here += members[k]
+        t_here += sum(costs[i] for i in members[k])
+    rest = [m for k, m in members.items() if k not in pinned_keys]
+    for idx in sorted(rest, key=lambda m: -sum(costs[i] for i in m)):
         cost = sum(costs[i] for i in idx)
         if t_there < t_here:
             there += idx
@@ -158,16 +166,20 @@ def _enabled() -> bool:
     return cores >= 2 and numba.config.NUMBA_NUM_THREADS >= 2
 
 
-def start(dim: int, contact: bool) -> Precompile | None:
+def start(dim: int, contact: bool, kernel: str = "cubic") -> Precompile | None:
     """Start the helper on its share of the cold kernels of a scene in ``dim`` with or
-    without contact; None where the split is off or would not gain (see the module)."""
+    without contact, with the smoothing kernel ``kernel``; None where the split is off or
+    would not gain (see the module)."""
     if not _enabled():
         return None
-    ks = kernels(dim, contact)
+    ks = kernels(dim, contact, kernel)
     cold = [i for i, k in enumerate(ks) if not cached(k[1], k[2])]
     if sum(ks[i][3] for i in cold) < MIN_COLD_S:
         return None
-    here, there = split([ks[i][3] for i in cold], [id(ks[i][1]) for i in cold])
+    from fluid_sph.precompile import SETUP
+
+    pinned = [j for j, i in enumerate(cold) if ks[i][0] in SETUP]
+    here, there = split([ks[i][3] for i in cold], [id(ks[i][1]) for i in cold], pinned=pinned)
     here, there = [cold[i] for i in here], [cold[i] for i in there]
     if not there:
         return None
@@ -175,7 +187,7 @@ def start(dim: int, contact: bool) -> Precompile | None:
     env["PYTHONPATH"] = os.pathsep.join(
         [str(_ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
     )
-    cmd = [sys.executable, "-m", "fsi.precompile", str(dim), "1" if contact else "0"]
+    cmd = [sys.executable, "-m", "fsi.precompile", str(dim), "1" if contact else "0", kernel]
     cmd += [",".join(map(str, there))]
     proc = subprocess.Popen(
         cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -190,7 +202,7 @@ def for_scene(module, values: dict) -> Precompile | None:
     parts = getattr(module, "PRECOMPILE", ())
     if "fluid" not in parts:
         return None
-    return start(int(values.get("dim", 3)), "contact" in parts)
+    return start(int(values.get("dim", 3)), "contact" in parts, values.get("kernel", "cubic"))
 
 
 def build(module, values: dict, build_fn, log=sys.stderr):
@@ -218,10 +230,10 @@ def build(module, values: dict, build_fn, log=sys.stderr):
 
 
 def main(argv: list[str]) -> int:
-    """The helper: ``python -m fsi.precompile DIM CONTACT(0|1) I,J,...`` compiles kernels
-    I, J, ... of :func:`kernels` (Numba writes them to its cache)."""
-    dim, contact, which = int(argv[0]), argv[1] == "1", argv[2]
-    ks = kernels(dim, contact)
+    """The helper: ``python -m fsi.precompile DIM CONTACT(0|1) KERNEL I,J,...`` compiles
+    kernels I, J, ... of :func:`kernels` (Numba writes them to its cache)."""
+    dim, contact, kernel, which = int(argv[0]), argv[1] == "1", argv[2], argv[3]
+    ks = kernels(dim, contact, kernel)
     for i in map(int, which.split(",")):
         _, disp, argtypes, _ = ks[i]
         disp.compile(argtypes)

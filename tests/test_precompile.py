@@ -15,6 +15,8 @@ import fsi
 from coupling.contact import ContactSettings, PenaltyContact
 from coupling.precompile import contact_kernels
 from coupling.protocols import SurfaceTopology
+from fluid_sph import rates
+from fluid_sph.kernels import kernel_id
 from fluid_sph.precompile import step_kernels
 from fsi import precompile
 
@@ -27,13 +29,20 @@ def _missing(entries):
             if argtypes not in disp.overloads]  # fmt: skip
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_fluid_signatures_are_those_of_a_real_run(tmp_path, dim):
+@pytest.mark.parametrize(
+    "dim, kernel", [(2, "cubic"), (3, "cubic"), (2, "quartic"), (3, "wendland")]
+)
+def test_fluid_signatures_are_those_of_a_real_run(tmp_path, dim, kernel):
     # a few steps of a dam break (sort, EOS, rates, leap-frog, the particle set-up's EOS
     # inversion, the probes' kernel): a signature that no call used would compile again
     fsi.run("dam-break", out=tmp_path, progress=False, dim=dim, dp=0.05, t_end=0.004,
-            field_interval=0, snapshot_times="none")  # fmt: skip
-    assert _missing(step_kernels(dim)) == []
+            field_interval=0, snapshot_times="none", kernel=kernel)  # fmt: skip
+    assert _missing(step_kernels(dim, kernel)) == []
+    # the pair loop is the scene's kernel's own (a first run compiles no other kernel's)
+    loops = rates.RATES_PAIRS if dim == 3 else rates.RATES_GATHER
+    assert [name for name, *_ in step_kernels(dim, kernel) if "_rates_" in name] == [
+        f"fluid_sph.rates.{loops[kernel_id(kernel)].__name__}"
+    ]
 
 
 def test_contact_signatures_are_those_of_a_coupled_scene_and_of_2d_segments(tmp_path):
@@ -64,6 +73,33 @@ def test_split_keeps_a_function_together_and_balances():
     assert 0 in here and 1 in there
 
 
+def test_split_keeps_the_pinned_kernels_here_and_balances_the_rest():
+    costs = [13.0, 7.5, 3.4, 1.7, 1.5, 1.4, 1.0, 0.5, 0.5, 0.5]
+    groups = ["a", "b", "c", "d", "e", "f", "g", "t", "t", "t"]
+    here, there = precompile.split(costs, groups, helper_start=1.5, pinned=[5, 8])
+    assert sorted(here + there) == list(range(len(costs)))
+    assert {5, 7, 8, 9} <= set(here)  # a pinned signature keeps its function's others here
+    t_here = sum(costs[i] for i in here)
+    t_there = 1.5 + sum(costs[i] for i in there)
+    assert abs(t_here - t_there) <= 1.0  # the rest still balances (smallest group: 1.0 s)
+
+
+def test_the_setup_kernels_are_those_a_scene_build_compiles(tmp_path):
+    # in a fresh cache, without the split: the build (particle set-up, solver construction)
+    # compiles exactly the listed kernels named in SETUP, which the split keeps in the
+    # building process (given to the helper, the build would compile them a second time)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=ROOT,
+               FSI_PRECOMPILE="0")  # fmt: skip
+    probe = (
+        "import json; import fsi.api as api; from fsi.precompile import kernels; "
+        "ks = kernels(2, True); api.build_scene('dam-break', dim=2, dp=0.05); "
+        "print(json.dumps(sorted({k[0] for k in ks if k[2] in k[1].overloads})))"
+    )
+    from fluid_sph.precompile import SETUP
+
+    assert _python(probe, env) == sorted(SETUP)
+
+
 def _python(code, env):
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          timeout=300, cwd=ROOT)  # fmt: skip
@@ -84,7 +120,7 @@ def test_the_helper_fills_the_cache_another_process_loads(tmp_path):
         f"print(json.dumps([p.cached(ks[i][1], ks[i][2]) for i in {pick}]))"
     )
     assert _python(probe, env) == [False, False]
-    helper = [sys.executable, "-m", "fsi.precompile", "3", "0", ",".join(map(str, pick))]
+    helper = [sys.executable, "-m", "fsi.precompile", "3", "0", "cubic", ",".join(map(str, pick))]
     subprocess.run(helper, env=env, check=True, timeout=300, cwd=ROOT)
     assert _python(probe, env) == [True, True]
     call = (
