@@ -32,6 +32,17 @@ SETUP = (
 )
 
 
+#: the kernels whose machine code, loaded from Numba's cache, differs in the last bits of
+#: its results from the code compiled in the process that runs it: the pair loops, whose
+#: pair terms are compiled with fastmath flags (a 3D dam break after 150 steps: positions
+#: and densities not bit for bit the same; without the flags they are). A helper compiles
+#: them, so that a first run loads the same code as every later run and its results are
+#: theirs (``tests/test_precompile.py``)
+FROM_CACHE = tuple(
+    f"fluid_sph.rates.{f.__name__}" for f in (*rates.RATES_PAIRS, *rates.RATES_GATHER)
+)
+
+
 def _types(*args) -> tuple:
     return tuple(numba.typeof(a) for a in args)
 

@@ -5,10 +5,14 @@ call, one after the other: 25-40 s before the first step of a 3D column scene on
 project's 2-core machine, 95 % of it Numba. Before the scene is built, :func:`start` lists
 the kernels the scene's first step will call (``fluid_sph.precompile``, and
 ``coupling.precompile`` for a scene with contact), keeps those that are not yet in Numba's
-cache, and splits them in two by their rough compile times: one share goes to a helper
-process (``python -m fsi.precompile``), which compiles it and writes it to the cache; the
-other is compiled here by :meth:`Precompile.finish` while the helper works, after the
-scene is built. ``finish`` then waits for the helper, and the first step loads its share
+cache, and groups them by function (one dispatcher's signatures together), the largest
+first by their rough compile times. A helper process (``python -m fsi.precompile``) and
+this one, once the scene is built (:meth:`Precompile.finish`), take the groups in that
+order, each the next one the other has not taken (a claim file created exclusively in a
+shared folder), so both stay busy until the list is done however far the rough times are
+off; the groups the scene's build itself calls (``fluid_sph.precompile.SETUP``) are this
+process's from the start, and the pair loops (``fluid_sph.precompile.FROM_CACHE``) are the
+helper's only. ``finish`` then waits for the helper, and the first step loads its share
 from the cache. The kernels and the results are the same; only the order of compilation
 changes. If the helper fails or a signature does not match a real call, that kernel
 compiles on its first call as before.
@@ -22,14 +26,14 @@ from __future__ import annotations
 
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 #: the environment variable that turns the split off ("0")
 ENV = "FSI_PRECOMPILE"
-#: the helper's start (interpreter, numpy, numba, the kernels' modules), s
-HELPER_START_S = 1.5
 #: below this much compilation (s, by the kernels' cost hints) a helper does not pay
 MIN_COLD_S = 3.0
 #: the packages' root, for the helper's import path
@@ -64,89 +68,133 @@ def cached(dispatcher, argtypes) -> bool:
         return True
 
 
-def split(costs: list[float], groups: list | None = None,
-          helper_start: float = HELPER_START_S, pinned=()) -> tuple[list, list]:  # fmt: skip
-    """Indices of the kernels for this process and for the helper.
+def groups(costs: list[float], keys: list, pinned=(), helper_only=()) -> tuple[list, int, int]:
+    """The kernels in groups, in the order the two processes take them.
 
-    Entries with the same ``groups`` key (one dispatcher's signatures) stay together: two
+    Entries with the same ``keys`` (one dispatcher's signatures) form one group: two
     processes writing different signatures of one function to Numba's cache at once could
-    leave its index naming the other's data file. The ``pinned`` indices (and their groups)
-    stay here: the scene's build calls them, here, before a helper would have them cached,
-    so given to the helper they would compile twice. Then the largest group first, each to
-    the process that is free sooner (the helper starts ``helper_start`` s late).
+    leave its index naming the other's data file. The groups of the ``pinned`` indices come
+    first and are this process's: the scene's build calls them here, before a helper could
+    have them cached (taken by the helper, they would compile twice). Then the groups of
+    the ``helper_only`` indices, which only the helper takes (this process loads them from
+    the cache, as every later run does: see ``fluid_sph.precompile.FROM_CACHE``). The others
+    follow, the largest first, so the last ones taken are the small ones.
+
+    Returns:
+        (order, n_pinned, n_helper): a list of lists of indices; the leading ``n_pinned``
+        groups are pinned here, the next ``n_helper`` the helper's only.
     """
-    keys = list(range(len(costs))) if groups is None else groups
     members: dict = {}
     for i, k in enumerate(keys):
         members.setdefault(k, []).append(i)
-    here, there = [], []
-    t_here, t_there = 0.0, helper_start
-    pinned_keys = {keys[i] for i in pinned}
-    for k in pinned_keys:
-        here += members[k]
-        t_here += sum(costs[i] for i in members[k])
-    rest = [m for k, m in members.items() if k not in pinned_keys]
-    for idx in sorted(rest, key=lambda m: -sum(costs[i] for i in m)):
-        cost = sum(costs[i] for i in idx)
-        if t_there < t_here:
-            there += idx
-            t_there += cost
-        else:
-            here += idx
-            t_here += cost
-    return sorted(here), sorted(there)
+    pinned_keys = list(dict.fromkeys(keys[i] for i in pinned))
+    helper_keys = [k for k in dict.fromkeys(keys[i] for i in helper_only) if k not in pinned_keys]
+    rest = [m for k, m in members.items() if k not in pinned_keys and k not in helper_keys]
+    rest.sort(key=lambda m: -sum(costs[i] for i in m))
+    head = [members[k] for k in pinned_keys] + [members[k] for k in helper_keys]
+    return head + rest, len(pinned_keys), len(helper_keys)
+
+
+def claim(folder: str, group: int) -> bool:
+    """Take group ``group`` of a shared list (True), unless a process took it already
+    (False): the claim file is created exclusively, so exactly one process gets it."""
+    try:
+        fd = os.open(os.path.join(folder, f"{group}.claim"), os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return False
+    os.close(fd)
+    return True
+
+
+def _compile_groups(ks, order, folder, taken: list, first: int = 0) -> None:
+    """Compile every group of ``order`` from ``first`` on that this process can claim, in
+    order (their indices appended to ``taken``); a kernel that fails to compile here
+    compiles on its first call and reports a real error there."""
+    for g, idx in enumerate(order):
+        if g < first or not claim(folder, g):
+            continue
+        taken += idx
+        for i in idx:
+            _, disp, argtypes, _ = ks[i]
+            try:
+                disp.compile(argtypes)
+            except Exception:  # noqa: BLE001 - see the docstring
+                pass
 
 
 class Precompile:
-    """A helper process compiling its share of the kernels; :meth:`finish` compiles the
-    rest here and waits for it.
+    """A helper process compiling the kernels it claims; :meth:`finish` compiles here the
+    ones it has not claimed and waits for it.
 
     Attributes:
-        here, helper: the kernels' names compiled in this process and by the helper.
+        here, helper: the kernels' names compiled in this process and by the helper (set
+            by :meth:`finish` or :meth:`cancel`).
+        n: the kernels to compile.
         seconds: wall time from the helper's start to the end of :meth:`finish`, s (None
             before).
         helper_rc: the helper's exit status (None before :meth:`finish`).
     """
 
-    def __init__(self, ks: list[tuple], here: list[int], there: list[int], proc):
+    def __init__(self, ks: list[tuple], order: list[list[int]], folder: str | None, proc,
+                 n_pinned: int = 0, n_helper: int = 0):  # fmt: skip
         self._ks = ks
-        self._here = here
+        self._order = order
+        self._n_pinned = n_pinned
+        self._n_helper = n_helper
+        self._folder = folder
         self._proc = proc
-        self.here = [ks[i][0] for i in here]
-        self.helper = [ks[i][0] for i in there]
+        self.n = sum(len(g) for g in order)
+        self._taken: list[int] = [i for g in order[:n_pinned] for i in g]
+        self.here: list[str] = []
+        self.helper: list[str] = []
         self.seconds = None
         self.helper_rc = None
         self._t0 = time.perf_counter()
 
     def finish(self, timeout: float = 900.0) -> None:
-        """Compile this process's share, then wait for the helper (at most ``timeout`` s;
-        a helper still running then is killed, and its kernels compile on first call)."""
+        """Compile the groups the helper has not claimed, then wait for it (at most
+        ``timeout`` s; a helper still running then is killed, and its kernels compile on
+        first call)."""
         t0 = time.perf_counter()
-        for i in self._here:
-            _, disp, argtypes, _ = self._ks[i]
+        for i in [i for g in self._order[: self._n_pinned] for i in g]:
+            _, disp, argtypes, _ = self._ks[i]  # mostly compiled by the build's calls by now
             try:
                 disp.compile(argtypes)
-            except Exception:  # the real call compiles it, and reports a real error there
+            except Exception:  # noqa: BLE001 - it compiles on its first call, as before
                 pass
+        if self._folder is not None:
+            first = self._n_pinned + self._n_helper  # the helper's own groups left to it
+            _compile_groups(self._ks, self._order, self._folder, self._taken, first)
         try:
             self.helper_rc = self._proc.wait(timeout=max(timeout - (time.perf_counter() - t0), 1))
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self.helper_rc = self._proc.wait()
         self.seconds = time.perf_counter() - self._t0
+        self._record()
 
     def cancel(self) -> None:
         """Stop the helper (the scene could not be built; harmless once it has ended)."""
         self._proc.kill()
         self.helper_rc = self._proc.wait()
+        self._record()
+
+    def _record(self) -> None:
+        mine = set(self._taken)
+        every = [i for g in self._order for i in g]
+        self.here = [self._ks[i][0] for i in every if i in mine]
+        self.helper = [self._ks[i][0] for i in every if i not in mine]
+        if self._folder is not None:
+            shutil.rmtree(self._folder, ignore_errors=True)
+            self._folder = None
 
     def note(self) -> str:
         """One line for the run's summary (``notes``): what was compiled where, how long."""
         rc = "" if self.helper_rc == 0 else f"; the helper exited with {self.helper_rc}"
         return (
-            f"cold start: {len(self.here) + len(self.helper)} Numba kernels compiled in 2 "
-            f"processes ({len(self.helper)} by the helper) in {self.seconds:.1f} s with the "
-            f"scene's build (fsi.precompile{rc})"
+            f"cold start: {self.n} Numba kernels compiled in 2 processes ({len(self.helper)} "
+            f"by the helper) in {self.seconds:.1f} s with the scene's build "
+            f"(fsi.precompile{rc})"
         )
 
 
@@ -176,24 +224,29 @@ def start(dim: int, contact: bool, kernel: str = "cubic") -> Precompile | None:
     cold = [i for i, k in enumerate(ks) if not cached(k[1], k[2])]
     if sum(ks[i][3] for i in cold) < MIN_COLD_S:
         return None
-    from fluid_sph.precompile import SETUP
+    from fluid_sph.precompile import FROM_CACHE, SETUP
 
     pinned = [j for j, i in enumerate(cold) if ks[i][0] in SETUP]
-    here, there = split([ks[i][3] for i in cold], [id(ks[i][1]) for i in cold], pinned=pinned)
-    here, there = [cold[i] for i in here], [cold[i] for i in there]
-    if not there:
-        return None
+    helper_only = [j for j, i in enumerate(cold) if ks[i][0] in FROM_CACHE]
+    costs, keys = [ks[i][3] for i in cold], [id(ks[i][1]) for i in cold]
+    order, n_pinned, n_helper = groups(costs, keys, pinned, helper_only)
+    order = [[cold[j] for j in g] for g in order]
+    if len(order) <= n_pinned:
+        return None  # nothing a helper could take
+    folder = tempfile.mkdtemp(prefix="fsi-precompile-")
+    for g in range(n_pinned):  # the build's own: this process's before the helper starts
+        claim(folder, g)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
         [str(_ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
     )
     cmd = [sys.executable, "-m", "fsi.precompile", str(dim), "1" if contact else "0", kernel]
-    cmd += [",".join(map(str, there))]
+    cmd += [folder, ";".join(",".join(map(str, g)) for g in order)]
     proc = subprocess.Popen(
         cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )  # fmt: skip
-    return Precompile(ks, here, there, proc)
+    return Precompile(ks, order, folder, proc, n_pinned, n_helper)
 
 
 def for_scene(module, values: dict) -> Precompile | None:
@@ -212,7 +265,7 @@ def build(module, values: dict, build_fn, log=sys.stderr):
     pre = for_scene(module, values)
     if pre is None:
         return build_fn()
-    n = len(pre.here) + len(pre.helper)
+    n = pre.n
     print(f"[fsi] compiling {n} Numba kernels in 2 processes (first run of this code here; "
           "cached for later runs) ...", file=log, flush=True)  # fmt: skip
     try:
@@ -230,13 +283,13 @@ def build(module, values: dict, build_fn, log=sys.stderr):
 
 
 def main(argv: list[str]) -> int:
-    """The helper: ``python -m fsi.precompile DIM CONTACT(0|1) KERNEL I,J,...`` compiles
-    kernels I, J, ... of :func:`kernels` (Numba writes them to its cache)."""
-    dim, contact, kernel, which = int(argv[0]), argv[1] == "1", argv[2], argv[3]
+    """The helper: ``python -m fsi.precompile DIM CONTACT(0|1) KERNEL FOLDER I,J;K;...``
+    compiles, in order, each group (``;``-separated lists of indices into :func:`kernels`)
+    it can claim in FOLDER (Numba writes them to its cache)."""
+    dim, contact, kernel, folder, spec = int(argv[0]), argv[1] == "1", argv[2], argv[3], argv[4]
     ks = kernels(dim, contact, kernel)
-    for i in map(int, which.split(",")):
-        _, disp, argtypes, _ = ks[i]
-        disp.compile(argtypes)
+    order = [[int(i) for i in g.split(",")] for g in spec.split(";") if g]
+    _compile_groups(ks, order, folder, [])
     return 0
 
 

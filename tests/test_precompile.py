@@ -17,7 +17,7 @@ from coupling.precompile import contact_kernels
 from coupling.protocols import SurfaceTopology
 from fluid_sph import rates
 from fluid_sph.kernels import kernel_id
-from fluid_sph.precompile import step_kernels
+from fluid_sph.precompile import FROM_CACHE, step_kernels
 from fsi import precompile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -58,30 +58,53 @@ def test_contact_signatures_are_those_of_a_coupled_scene_and_of_2d_segments(tmp_
     assert _missing(contact_kernels(2)) == []
 
 
-def test_split_keeps_a_function_together_and_balances():
+def test_groups_keep_a_function_together_pinned_first_then_the_helpers_then_the_largest():
     costs = [13.0, 7.5, 3.4, 1.7, 1.5, 1.4, 1.0, 0.5, 0.5, 0.5]
-    groups = ["a", "b", "c", "d", "e", "f", "g", "t", "t", "t"]  # 't': three signatures
-    here, there = precompile.split(costs, groups, helper_start=1.5)
-    assert sorted(here + there) == list(range(len(costs)))
-    assert {7, 8, 9} <= set(here) or {7, 8, 9} <= set(there)
-    t_here = sum(costs[i] for i in here)
-    t_there = 1.5 + sum(costs[i] for i in there)
-    # each group goes to the process that is behind, so after the last (smallest) group,
-    # 1.0 s, the two end within that much of each other
-    assert abs(t_here - t_there) <= 1.0
-    # the largest kernel starts at once in this process, the helper takes the next
-    assert 0 in here and 1 in there
+    keys = ["a", "b", "c", "d", "e", "f", "g", "t", "t", "t"]  # 't': three signatures
+    order, n_pinned, n_helper = precompile.groups(costs, keys, pinned=[5, 8], helper_only=[2])
+    assert sorted(i for g in order for i in g) == list(range(len(costs)))
+    # the pinned signatures first, with their function's other signatures
+    assert n_pinned == 2 and [sorted(g) for g in order[:2]] == [[5], [7, 8, 9]]
+    assert n_helper == 1 and order[2] == [2]  # the helper's only
+    # then the largest first: the processes end on the small ones
+    assert order[3:] == [[0], [1], [3], [4], [6]]
 
 
-def test_split_keeps_the_pinned_kernels_here_and_balances_the_rest():
-    costs = [13.0, 7.5, 3.4, 1.7, 1.5, 1.4, 1.0, 0.5, 0.5, 0.5]
-    groups = ["a", "b", "c", "d", "e", "f", "g", "t", "t", "t"]
-    here, there = precompile.split(costs, groups, helper_start=1.5, pinned=[5, 8])
-    assert sorted(here + there) == list(range(len(costs)))
-    assert {5, 7, 8, 9} <= set(here)  # a pinned signature keeps its function's others here
-    t_here = sum(costs[i] for i in here)
-    t_there = 1.5 + sum(costs[i] for i in there)
-    assert abs(t_here - t_there) <= 1.0  # the rest still balances (smallest group: 1.0 s)
+def test_this_process_leaves_the_helpers_groups_and_claims_the_rest(tmp_path):
+    compiled = []
+
+    class Fake:  # a dispatcher stand-in: records what is compiled
+        def __init__(self, name):
+            self.name = name
+
+        def compile(self, argtypes):
+            compiled.append(self.name)
+
+    ks = [(f"k{i}", Fake(f"k{i}"), (), 1.0) for i in range(5)]
+    order = [[0], [1], [2, 3], [4]]
+    assert precompile.claim(str(tmp_path), 3)  # the helper has taken group 3 already
+    taken = []
+    # groups 0-1 are the helper's only (first = 2): this process takes 2 and leaves 3
+    precompile._compile_groups(ks, order, str(tmp_path), taken, first=2)
+    assert compiled == ["k2", "k3"] and taken == [2, 3]
+    # the pair loops a scene's first step calls are among the helper's only
+    loops = [k[0] for k in precompile.kernels(3, True) + precompile.kernels(2, False)
+             if "_rates_" in k[0]]  # fmt: skip
+    assert loops and set(loops) <= set(FROM_CACHE)
+
+
+def test_a_claim_goes_to_one_process_only(tmp_path):
+    # two processes racing for the same 40 groups: each group claimed exactly once
+    code = (
+        "import json, sys; from fsi.precompile import claim; "
+        f"print(json.dumps([g for g in range(40) if claim({str(tmp_path)!r}, g)]))"
+    )
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
+                              text=True, cwd=ROOT) for _ in range(2)]  # fmt: skip
+    got = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
+    assert sorted(got[0] + got[1]) == list(range(40))
+    assert not precompile.claim(str(tmp_path), 7)  # taken
 
 
 def test_the_setup_kernels_are_those_a_scene_build_compiles(tmp_path):
@@ -120,7 +143,17 @@ def test_the_helper_fills_the_cache_another_process_loads(tmp_path):
         f"print(json.dumps([p.cached(ks[i][1], ks[i][2]) for i in {pick}]))"
     )
     assert _python(probe, env) == [False, False]
-    helper = [sys.executable, "-m", "fsi.precompile", "3", "0", "cubic", ",".join(map(str, pick))]
+    # the second kernel's group claimed already (by "this process"): the helper leaves it
+    folder = tmp_path / "claims"
+    folder.mkdir()
+    assert precompile.claim(str(folder), 1)
+    spec = ";".join(str(i) for i in pick)
+    helper = [sys.executable, "-m", "fsi.precompile", "3", "0", "cubic", str(folder), spec]
+    subprocess.run(helper, env=env, check=True, timeout=300, cwd=ROOT)
+    assert _python(probe, env) == [True, False]
+    (folder / "1.claim").unlink()
+    (folder / "0.claim").unlink()
+    assert precompile.claim(str(folder), 0)  # now the first is taken, the second free
     subprocess.run(helper, env=env, check=True, timeout=300, cwd=ROOT)
     assert _python(probe, env) == [True, True]
     call = (
@@ -139,7 +172,7 @@ def test_a_build_that_fails_stops_the_helper_and_one_that_works_notes_it(monkeyp
     # through and no helper is left running; a build that works waits for it and notes it
     def fake(module, values):
         proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
-        return precompile.Precompile([], [], [], proc)
+        return precompile.Precompile([], [], None, proc)
 
     monkeypatch.setattr(precompile, "for_scene", fake)
     started = []
@@ -159,7 +192,7 @@ def test_a_build_that_fails_stops_the_helper_and_one_that_works_notes_it(monkeyp
     assert started[0]._proc.poll() is not None  # killed, not left sleeping
     fast = subprocess.Popen([sys.executable, "-c", "pass"])
     monkeypatch.setattr(
-        precompile, "for_scene", lambda m, v: precompile.Precompile([], [], [], fast)
+        precompile, "for_scene", lambda m, v: precompile.Precompile([], [], None, fast)
     )
     from types import SimpleNamespace
 
@@ -178,23 +211,43 @@ def test_off_switch_and_scenes_without_a_fluid(monkeypatch):
 
 
 @pytest.mark.slow
-def test_cold_run_with_the_helper_equals_one_without(tmp_path):
-    # `fsi run` of the 2D dam break twice from an empty Numba cache each: with the helper
-    # (the split) and with FSI_PRECOMPILE=0. Compiling by signature in another process
-    # gives the same machine code, so the histories agree bit for bit.
-    hist = {}
-    for tag, flag in (("split", "1"), ("serial", "0")):
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / f"cache_{tag}"), PYTHONPATH=ROOT,
+def test_cold_run_with_the_helper_equals_later_runs(tmp_path):
+    # `fsi run` of the 2D dam break from an empty Numba cache with the helper, then again
+    # on the cache it filled: the same history bit for bit (the pair loop, whose fastmath
+    # code from the cache differs in the last bits from code compiled in the running
+    # process, is the helper's: fluid_sph.precompile.FROM_CACHE). From another empty cache
+    # with FSI_PRECOMPILE=0 (everything compiled in the running process): no helper, no
+    # note, the same history to round-off (1e-9 relative over these 0.05 s; measured
+    # 1e-13 or less)
+    def run(tag, cache, flag):
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / cache), PYTHONPATH=ROOT,
                    FSI_PRECOMPILE=flag, NUMBA_NUM_THREADS="2")  # fmt: skip
         out = tmp_path / tag
         cmd = [sys.executable, "-m", "fsi", "run", "dam-break", "--no-progress", "--out",
                str(out), "--t-end", "0.05", "--set", "snapshot_times=none"]  # fmt: skip
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=ROOT)
         assert res.returncode == 0, res.stderr
-        assert ("compiling" in res.stderr and "Numba kernels in 2 processes" in res.stderr) == (
-            flag == "1"
-        )
-        hist[tag] = (out / "history.csv").read_text()
+        split = "compiling" in res.stderr and "Numba kernels in 2 processes" in res.stderr
         notes = json.loads((out / "summary.json").read_text())["notes"]
-        assert any(n.startswith("cold start:") for n in notes) == (flag == "1"), notes
-    assert hist["split"] == hist["serial"]
+        noted = any(n.startswith("cold start:") for n in notes)
+        return (out / "history.csv").read_text(), split, noted
+
+    cold, split, noted = run("cold", "cache", "1")
+    assert split and noted
+    warm, split, noted = run("warm", "cache", "1")
+    assert not split and not noted  # nothing left to compile
+    assert cold == warm
+    serial, split, noted = run("serial", "cache_serial", "0")
+    assert not split and not noted
+
+    def table(text):
+        return np.array([[float(v) for v in ln.split(",")] for ln in text.split()[1:]])
+
+    a, b = table(cold), table(serial)
+    assert a.shape == b.shape
+    columns = cold.split("\n", 1)[0].split(",")
+    scale = np.abs(a).max(axis=0)
+    # the energy drift is e_total - e_total(0): its round-off is that of e_total (measured
+    # 4e-16 of it; the other columns 1e-12 of their largest value or less)
+    scale[columns.index("energy_drift_J")] = scale[columns.index("e_total_J")]
+    assert np.all(np.abs(a - b) <= 1e-9 * scale)
