@@ -13,8 +13,8 @@ shared folder), so both stay busy until the list is done however far the rough t
 off; the groups the scene's build itself calls (``fluid_sph.precompile.SETUP``) are this
 process's from the start, and the pair loops (``fluid_sph.precompile.FROM_CACHE``) are the
 helper's only. ``finish`` then waits for the helper, and the first step loads its share
-from the cache. The kernels and the results are the same; only the order of compilation
-changes. If the helper fails or a signature does not match a real call, that kernel
+from the cache. The kernels are the same, and so are the results: those of every later
+run, which loads them all from the cache (``tests/test_precompile.py``). If the helper fails or a signature does not match a real call, that kernel
 compiles on its first call as before.
 
 It runs only where it can gain: one process (not under ``mpiexec``, whose ranks compile
