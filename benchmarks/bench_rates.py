@@ -105,7 +105,10 @@ def _parse(argv):
         help="a real run: fsi's 3D dam break at dp 0.012 (144,447 particles) for 0.02 s, "
         "its time per step and the CPUs it keeps busy",
     )  # fmt: skip
-    return ap.parse_args(argv)
+    a = ap.parse_args(argv)
+    if a.curve_rounds < 1:
+        ap.error(f"--curve-rounds = {a.curve_rounds} is outside the allowed range: >= 1")
+    return a
 
 
 def cpu_model() -> str:

@@ -640,9 +640,10 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
 
 
 # One compiled loop per kernel, each with only its own pair terms: a first run compiles the
-# kernel it uses (the 3D loop 9.4 s of CPU on an AMD EPYC), not all three (10.6-11.7 s when
-# the id was a run-time argument with a branch per kernel; 2D 3.6 against 6.6 s). The loops
-# are inlined at Numba's IR level, so their prange is each wrapper's.
+# kernel it uses, not all three as when the id was a run-time argument with a branch per
+# kernel (``benchmarks/bench_compile.py``, AMD EPYC: the 3D loop 9-11 s of CPU against 13-17
+# s, 2D 4.4 against 7.7 s). The loops are inlined at Numba's IR level, so their prange is
+# each wrapper's.
 @njit(cache=True, parallel=True, error_model="numpy")
 def _rates_pairs_0(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
                    s2, pc, parts):  # fmt: skip

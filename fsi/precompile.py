@@ -106,20 +106,25 @@ def claim(folder: str, group: int) -> bool:
     return True
 
 
+def _compile(ks, idx) -> None:
+    """Compile kernels ``idx`` of ``ks`` (those already compiled return at once); a kernel
+    that fails to compile here compiles on its first call and reports a real error there."""
+    for i in idx:
+        _, disp, argtypes, _ = ks[i]
+        try:
+            disp.compile(argtypes)
+        except Exception:  # noqa: BLE001 - see the docstring
+            pass
+
+
 def _compile_groups(ks, order, folder, taken: list, first: int = 0) -> None:
     """Compile every group of ``order`` from ``first`` on that this process can claim, in
-    order (their indices appended to ``taken``); a kernel that fails to compile here
-    compiles on its first call and reports a real error there."""
+    order (their indices appended to ``taken``)."""
     for g, idx in enumerate(order):
         if g < first or not claim(folder, g):
             continue
         taken += idx
-        for i in idx:
-            _, disp, argtypes, _ = ks[i]
-            try:
-                disp.compile(argtypes)
-            except Exception:  # noqa: BLE001 - see the docstring
-                pass
+        _compile(ks, idx)
 
 
 class Precompile:
@@ -156,12 +161,8 @@ class Precompile:
         ``timeout`` s; a helper still running then is killed, and its kernels compile on
         first call)."""
         t0 = time.perf_counter()
-        for i in [i for g in self._order[: self._n_pinned] for i in g]:
-            _, disp, argtypes, _ = self._ks[i]  # mostly compiled by the build's calls by now
-            try:
-                disp.compile(argtypes)
-            except Exception:  # noqa: BLE001 - it compiles on its first call, as before
-                pass
+        # the pinned groups: mostly compiled by the build's calls by now
+        _compile(self._ks, [i for g in self._order[: self._n_pinned] for i in g])
         if self._folder is not None:
             first = self._n_pinned + self._n_helper  # the helper's own groups left to it
             _compile_groups(self._ks, self._order, self._folder, self._taken, first)
