@@ -39,35 +39,35 @@ _TINY = 1e-300
 # --------------------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _node(xn, j, dim):
     if dim == 3:
         return (xn[j, 0], xn[j, 1], xn[j, 2])
     return (xn[j, 0], xn[j, 1], 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _axpy(alpha, x, y):
     """alpha * x + y."""
     return (alpha * x[0] + y[0], alpha * x[1] + y[1], alpha * x[2] + y[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clamp1(v):
     if v < -1.0:
         return -1.0
@@ -105,7 +105,7 @@ def _closest_line(p, a, b):
     return (np.sqrt(_dot(g, g)), _dot(n, g), xi, 0.0, r, n, inside)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _quad_eval(c0, c1, c2, c3, xi, eta):
     """r(xi, eta), r_xi, r_eta of the bilinear quad r = c0 + xi c1 + eta c2 + xi eta c3."""
     r = _axpy(xi * eta, c3, _axpy(eta, c2, _axpy(xi, c1, c0)))
@@ -114,7 +114,7 @@ def _quad_eval(c0, c1, c2, c3, xi, eta):
     return r, r_xi, r_eta
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _edge_point(p, a, b):
     """Parameter u in [0, 1] and squared distance of the closest point to p on a -> b."""
     e = _sub(b, a)

@@ -75,7 +75,7 @@ def contact_kernels(dim: int) -> list[tuple]:
                 f,
                 xp,
             ),
-            7.5 if dim == 3 else 4.0,
+            5.0 if dim == 3 else 4.0,
         ),  # fmt: skip
         (
             name + "assemble_contacts",

@@ -180,42 +180,59 @@ def _gruneisen(rho, e, rho0, k, bb, ha, s1m, s2, s3, g0, a):
 
 
 @njit(cache=True, parallel=True)
-def pressure_and_sound_speed(rho, e, par, p_out, c_out):
-    """Fill p_out (N,) in Pa and c_out (N,) in m/s from rho (N,) and e (N,).
+def _pressure_and_sound_speed_gruneisen(rho, e, par, p_out, c_out):
+    """:func:`pressure_and_sound_speed` for Gruneisen: a loop without branches
+    (``_gruneisen``: 3 evaluations of eqs 14-15 a particle for the pressure and the central
+    difference of the sound speed, the same bits as ``pressure_one`` / ``sound_speed_one``,
+    about 3x faster)."""
+    rho0 = par[P_RHO0]
+    c = par[P_C]
+    k = rho0 * c * c
+    bb = 1.0 - 0.5 * par[P_G0]
+    ha = 0.5 * par[P_A]
+    s1m = par[P_S1] - 1.0
+    s2 = par[P_S2]
+    s3 = par[P_S3]
+    g0 = par[P_G0]
+    a = par[P_A]
+    d = 1e-6 * rho0
+    two_d = 2.0 * d
+    cmin2 = 0.01 * c * c
+    fix = par[P_EFIX] > 0.0
+    e0 = par[P_E0]
+    for i in prange(rho.shape[0]):
+        r = rho[i]
+        ei = e0 if fix else e[i]
+        p_out[i] = _gruneisen(r, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
+        hi = _gruneisen(r + d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
+        lo = _gruneisen(r - d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
+        dpdr = (hi - lo) / two_d
+        c_out[i] = np.sqrt(max(dpdr, cmin2))
 
-    Gruneisen gets a loop of its own without branches (``_gruneisen``: 3 evaluations of eqs
-    14-15 a particle for the pressure and the central difference of the sound speed, the
-    same bits as ``pressure_one`` / ``sound_speed_one``, about 3x faster); the other laws go
-    through the per-particle functions.
-    """
-    if int(par[P_ID]) == GRUNEISEN:
-        rho0 = par[P_RHO0]
-        c = par[P_C]
-        k = rho0 * c * c
-        bb = 1.0 - 0.5 * par[P_G0]
-        ha = 0.5 * par[P_A]
-        s1m = par[P_S1] - 1.0
-        s2 = par[P_S2]
-        s3 = par[P_S3]
-        g0 = par[P_G0]
-        a = par[P_A]
-        d = 1e-6 * rho0
-        two_d = 2.0 * d
-        cmin2 = 0.01 * c * c
-        fix = par[P_EFIX] > 0.0
-        e0 = par[P_E0]
-        for i in prange(rho.shape[0]):
-            r = rho[i]
-            ei = e0 if fix else e[i]
-            p_out[i] = _gruneisen(r, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
-            hi = _gruneisen(r + d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
-            lo = _gruneisen(r - d, ei, rho0, k, bb, ha, s1m, s2, s3, g0, a)
-            dpdr = (hi - lo) / two_d
-            c_out[i] = np.sqrt(max(dpdr, cmin2))
-        return
+
+@njit(cache=True, parallel=True)
+def _pressure_and_sound_speed_other(rho, e, par, p_out, c_out):
+    """:func:`pressure_and_sound_speed` for Tait and linear, through the per-particle
+    functions."""
     for i in prange(rho.shape[0]):
         p_out[i] = pressure_one(rho[i], e[i], par)
         c_out[i] = sound_speed_one(rho[i], e[i], par)
+
+
+def eos_kernel(law: int | str):
+    """The Numba kernel of :func:`pressure_and_sound_speed` for the law ``law`` (an id of
+    ``EOS_NAMES`` or its name): each law's loop compiles on its own, on first use."""
+    if isinstance(law, str):
+        law = EOS_NAMES.index(law)
+    return (
+        _pressure_and_sound_speed_gruneisen if law == GRUNEISEN else _pressure_and_sound_speed_other
+    )
+
+
+def pressure_and_sound_speed(rho, e, par, p_out, c_out) -> None:
+    """Fill p_out (N,) in Pa and c_out (N,) in m/s from rho (N,) and e (N,), float64, with
+    the law and the parameters of the array ``par`` (``EOSParams.array()``)."""
+    eos_kernel(int(par[P_ID]))(rho, e, par, p_out, c_out)
 
 
 def pressure(rho, e, params: EOSParams) -> np.ndarray:

@@ -30,6 +30,8 @@ from numba import njit, prange
 
 FLUID = 0
 MOVING_WALL = 2
+#: chunks of the leap-frog pass (its sums are those of the chunks, in order)
+_LF_CHUNKS = 64
 
 
 @njit(cache=True, parallel=True)
@@ -45,35 +47,19 @@ def predict_velocity(v, acc, kind, dt_prev, out):
                 out[i, d] = v[i, d]
 
 
-@njit(cache=True, parallel=True)
-def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rho_lo, rho_hi,
-             lo, hi):  # fmt: skip
-    """Advance one step in place; returns (kinetic, potential, internal, wall power,
-    sum m|a|^2, suspects).
-
-    The energies are those of level k: kinetic from v^k = (v^{k-1/2} + v^{k+1/2})/2,
-    potential -m g.x^k of the fluid, internal sum m e^k of every particle. The wall power
-    is the work rate of moving walls on the fluid, -sum m_j a_j . v_j over moving walls.
-
-    Args:
-        x, v: (N, dim) positions and half-step velocities, updated in place.
-        rho, e: (N,) updated in place. m: (N,). acc, drho, de: rates at level k.
-        kind: (N,) int8. dt_prev, dt: dt_{k-1/2}, dt_{k+1/2} in s.
-        wall_v: (dim,) velocity of moving walls, m/s. gvec: (3,) gravity, m/s^2.
-        rho_lo, rho_hi, lo, hi: the guards' density interval (kg/m^3) and domain box (dim,)
-            (m): ``suspects`` counts the particles that may break a guard after the step
-            (:func:`check` names the first; 0 means none does), so that the serial check
-            runs only when one might (the pass over the particles is this one).
-    """
-    n, dim = x.shape
-    kick = 0.5 * (dt_prev + dt)
+@njit(cache=True)
+def _leapfrog_range(i0, i1, x, v, rho, e, m, acc, drho, de, kind, kick, dt, wall_v, gvec,
+                    rho_lo, rho_hi, lo, hi):  # fmt: skip
+    """:func:`leapfrog` for the particles [i0, i1); returns their (kinetic, potential,
+    internal, wall power, sum m|a|^2, suspects)."""
+    dim = x.shape[1]
     ke = 0.0
     pe = 0.0
     ue = 0.0
     pw = 0.0
     ma2 = 0.0
     suspects = 0
-    for i in prange(n):
+    for i in range(i0, i1):
         ue += m[i] * e[i]
         r = rho[i] + dt * drho[i]
         rho[i] = r
@@ -114,6 +100,60 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
         if bad:
             suspects += 1
     return ke, pe, ue, pw, ma2, suspects
+
+
+@njit(cache=True, parallel=True)
+def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rho_lo, rho_hi,
+             lo, hi):  # fmt: skip
+    """Advance one step in place; returns (kinetic, potential, internal, wall power,
+    sum m|a|^2, suspects).
+
+    The energies are those of level k: kinetic from v^k = (v^{k-1/2} + v^{k+1/2})/2,
+    potential -m g.x^k of the fluid, internal sum m e^k of every particle. The wall power
+    is the work rate of moving walls on the fluid, -sum m_j a_j . v_j over moving walls.
+
+    Args:
+        x, v: (N, dim) positions and half-step velocities, updated in place.
+        rho, e: (N,) updated in place. m: (N,). acc, drho, de: rates at level k.
+        kind: (N,) int8. dt_prev, dt: dt_{k-1/2}, dt_{k+1/2} in s.
+        wall_v: (dim,) velocity of moving walls, m/s. gvec: (3,) gravity, m/s^2.
+        rho_lo, rho_hi, lo, hi: the guards' density interval (kg/m^3) and domain box (dim,)
+            (m): ``suspects`` counts the particles that may break a guard after the step
+            (:func:`check` names the first; 0 means none does), so that the serial check
+            runs only when one might (the pass over the particles is this one).
+    """
+    n = x.shape[0]
+    kick = 0.5 * (dt_prev + dt)
+    # chunks of a fixed count, each summed by a function of its own: the sums do not
+    # depend on the threads, and the parallel loop compiles in a fraction of the time of
+    # one with six reductions
+    nc = min(_LF_CHUNKS, max(n, 1))
+    part = np.empty((nc, 6))
+    for c in prange(nc):
+        s0, s1, s2, s3, s4, s5 = _leapfrog_range(
+            (n * c) // nc, (n * (c + 1)) // nc, x, v, rho, e, m, acc, drho, de, kind, kick,
+            dt, wall_v, gvec, rho_lo, rho_hi, lo, hi,
+        )  # fmt: skip
+        part[c, 0] = s0
+        part[c, 1] = s1
+        part[c, 2] = s2
+        part[c, 3] = s3
+        part[c, 4] = s4
+        part[c, 5] = s5
+    ke = 0.0
+    pe = 0.0
+    ue = 0.0
+    pw = 0.0
+    ma2 = 0.0
+    suspects = 0.0
+    for c in range(nc):
+        ke += part[c, 0]
+        pe += part[c, 1]
+        ue += part[c, 2]
+        pw += part[c, 3]
+        ma2 += part[c, 4]
+        suspects += part[c, 5]
+    return ke, pe, ue, pw, ma2, int(suspects)
 
 
 @njit(cache=True)

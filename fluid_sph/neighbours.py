@@ -156,8 +156,18 @@ def _take2(a, order):
 
 
 def take(a: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """a[order] for a 1D or 2D array, in parallel (numpy's fancy indexing is serial)."""
-    return _take1(a, order) if a.ndim == 1 else _take2(a, order)
+    """a[order] for a 1D or 2D array, in parallel (numpy's fancy indexing is serial).
+
+    1D arrays of 8-byte items go through one compiled gather of int64 (a float64 array as
+    its int64 view: the same bits), so that a first run compiles one signature, not one
+    per dtype; 1D arrays of smaller items (the int8 kinds) take numpy's gather, which moves
+    an eighth of the bytes.
+    """
+    if a.ndim != 1:
+        return _take2(a, order)
+    if a.dtype.itemsize == 8:
+        return _take1(a.view(np.int64), order).view(a.dtype)
+    return a[order]
 
 
 def build(x: np.ndarray, support: float, reach: int = 2):

@@ -27,7 +27,8 @@ from .kernels import kernel_id
 #: (the reference sound speed, the first pressures: ``FluidSolver.__init__``)
 SETUP = (
     "fluid_sph.eos._invert",
-    "fluid_sph.eos.pressure_and_sound_speed",
+    "fluid_sph.eos._pressure_and_sound_speed_gruneisen",
+    "fluid_sph.eos._pressure_and_sound_speed_other",
     "fluid_sph.eos.sound_speed_one",
 )
 
@@ -56,9 +57,10 @@ def _entry(name: str, dispatcher, argtypes: tuple, cost_s: float) -> tuple:
     return (name, dispatcher, argtypes, cost_s)
 
 
-def step_kernels(dim: int, kernel: str = "cubic") -> list[tuple]:
+def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") -> list[tuple]:
     """The kernels of a fluid step (search, EOS, rates, leap-frog) in ``dim`` = 2 or 3, with
-    the pair loop of the smoothing kernel ``kernel`` ("cubic", "quartic", "wendland").
+    the pair loop of the smoothing kernel ``kernel`` ("cubic", "quartic", "wendland") and
+    the EOS loop of ``eos_law`` (one of ``eos.EOS_NAMES``).
 
     Returns:
         A list of ``(name, dispatcher, argtypes, cost_s)`` (see :func:`_entry`), with the argument types of ``FluidSolver``'s calls
@@ -68,6 +70,9 @@ def step_kernels(dim: int, kernel: str = "cubic") -> list[tuple]:
     if dim not in (2, 3):
         raise ValueError(f"dim = {dim!r} is not one of (2, 3)")
     k = kernel_id(kernel)
+    if eos_law not in eos.EOS_NAMES:
+        raise ValueError(f"eos_law = {eos_law!r} is not one of {', '.join(eos.EOS_NAMES)}")
+    law = eos.eos_kernel(eos_law)
     n = 4
     x = np.zeros((n, dim))  # positions, velocities, accelerations: (N, dim) float64, C order
     f = np.zeros(n)  # per-particle float64 fields: m, rho, e, p, c, drho, de
@@ -86,12 +91,7 @@ def step_kernels(dim: int, kernel: str = "cubic") -> list[tuple]:
     ks = [
         # EOS: the particle set-up's inversion, then every step (eqs 14-15)
         _entry("fluid_sph.eos._invert", eos._invert, _types(f, f_ro, par, f), 1.0),
-        _entry(
-            "fluid_sph.eos.pressure_and_sound_speed",
-            eos.pressure_and_sound_speed,
-            _types(f, f, par, f, f),
-            1.5,
-        ),  # fmt: skip
+        _entry(f"fluid_sph.eos.{law.__name__}", law, _types(f, f, par, f, f), 1.1),
         _entry("fluid_sph.eos.sound_speed_one", eos.sound_speed_one, _types(1.0, 1.0, par), 0.2),
         # neighbour search (make_grid, cell_index, counting_sort, take)
         _entry("fluid_sph.neighbours.bounds", neighbours.bounds, _types(x), 0.8),
@@ -109,8 +109,6 @@ def step_kernels(dim: int, kernel: str = "cubic") -> list[tuple]:
         ),  # fmt: skip
         # take: the image sources (int64), and the state's permutation (every field)
         _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(idx, idx), 0.5),
-        _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(f, idx), 0.5),
-        _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(kind, idx), 0.5),
         _entry("fluid_sph.neighbours._take2", neighbours._take2, _types(x, idx), 0.5),
         _entry(
             "fluid_sph.integrator.predict_velocity",
@@ -135,13 +133,13 @@ def step_kernels(dim: int, kernel: str = "cubic") -> list[tuple]:
             "fluid_sph.integrator.leapfrog",
             integrator.leapfrog,
             _types(x, x, f, f, f, x, f, f, kind, 1.0, 1.0, wall_v, v3, 1.0, 1.0, lo, lo),
-            3.4,
+            2.2,
         ),  # fmt: skip
     ]
     grid = (X, Y, Z, FL, R, A, active, dim, idx, v3, 1.0, counts, 1, 1.0, pc)
     if dim == 3:
         loop = rates.RATES_PAIRS[k]
-        ks.append(_entry(f"fluid_sph.rates._rates_pairs_{k}", loop, _types(*grid, 1), 9.0))
+        ks.append(_entry(f"fluid_sph.rates._rates_pairs_{k}", loop, _types(*grid, 1), 7.0))
     else:
         loop = rates.RATES_GATHER[k]
         ks.append(_entry(f"fluid_sph.rates._rates_gather_{k}", loop, _types(*grid), 3.5))

@@ -456,6 +456,146 @@ def split_by_load(load, parts):
     return b
 
 
+@njit(cache=True, error_model="numpy")
+def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, active, dim,
+                cell_start, origin, cell, counts, reach, s2, pc):  # fmt: skip
+    """The pair sums of tiles [t0, t1) of the colour (p_out, p_in) of _pairs_loop: one
+    thread's share, compiled as a function of its own (not in the parallel loop's body,
+    whose parfor passes cost far more compile time). kernel: a literal (see _pair)."""
+    literally(kernel)
+    inv = 1.0 / cell
+    eps = 1e-7 * cell
+    nz_reach = reach if dim == 3 else 0
+    nx, ny, nzc = counts[0], counts[1], counts[2]
+    n_rows = (2 * reach + 1) * (2 * reach + 1)
+    for t in range(t0, t1):
+        # the tile's rows written out, not through _tile: with the call here the
+        # loop ran about 10 % slower on one thread (3 A/B pairs, dam-break column A2)
+        so = p_out + 2 * (t // ni)
+        si = p_in + c_inner * (t % ni)
+        if dim == 3:
+            za = so * reach
+            zb = min(za + reach, nzc)
+            ya = si * reach
+            yb = min(ya + reach, ny)
+        else:
+            za = 0
+            zb = 1
+            ya = so * reach
+            yb = min(ya + reach, ny)
+        # per-tile buffers, as small as they start (as before the split by load)
+        cap = _CAP0
+        buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
+        G = np.empty((_NR, cap))
+        T = np.empty((_NA, cap))
+        w = np.empty(_NA)  # scratch for the j-side weights of _scatter
+        row_lo = np.empty(n_rows, dtype=np.uint64)
+        row_hi = np.empty(n_rows, dtype=np.uint64)
+        for zr in range(za, zb):
+            for yr in range(ya, yb):
+                row = nx * (yr + ny * zr)
+                for i in range(cell_start[row], cell_start[row + nx]):
+                    xi = X[i]
+                    yi = Y[i]
+                    zi = Z[i]
+                    fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
+                    x0 = max(cx - reach, 0)
+                    x1 = min(cx + reach, nx - 1)
+                    # the half-shell rows: their ranges first, then the scan
+                    nr = 0
+                    total = uint64(0)
+                    for dz in range(0, nz_reach + 1):
+                        z = cz + dz
+                        if z >= nzc:
+                            continue
+                        # distance from x_i to the plane of cells z (0 for its own)
+                        tz = _gap(dz, z, fz, cell, eps)
+                        for dy in range(-reach if dz > 0 else 0, reach + 1):
+                            y = cy + dy
+                            if y < 0 or y >= ny:
+                                continue
+                            ty = _gap(dy, y, fy, cell, eps)
+                            if ty * ty + tz * tz >= s2:  # the row is beyond the support
+                                continue
+                            base = nx * (y + ny * z)
+                            lo = uint64(cell_start[base + x0])
+                            hi = uint64(cell_start[base + x1 + 1])
+                            if dy == 0 and dz == 0:  # own row: the entries after i
+                                lo = uint64(i + 1)
+                            if hi > lo:
+                                row_lo[nr] = lo
+                                row_hi[nr] = hi
+                                nr += 1
+                                total += hi - lo
+                    if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
+                        cap = 2 * total + 75
+                        buf = np.empty(cap + 8, dtype=np.uint64)
+                        G = np.empty((_NR, cap))
+                        T = np.empty((_NA, cap))
+                    wall_i = not FL[i]
+                    passive = not active[i]
+                    m = uint64(0)
+                    for r in range(nr):
+                        m = _scan(
+                        X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
+                        _NO_SELF, xi, yi, zi, s2, buf, m,
+                    )  # fmt: skip
+                    # the kernel id a constant: one compiled loop per kernel (_pair)
+                    ax, ay, az, dr, den = _pair_terms(kernel, R, buf, m, i, pc, G, T)
+                    A[i, 0] += ax
+                    A[i, 1] += ay
+                    A[i, 2] += az
+                    A[i, 3] += dr
+                    A[i, 4] += 0.5 * den
+                    _scatter(A, buf, m, T, R[_NR * i + _M], w)
+
+
+@njit(cache=True)
+def _colour_bounds(cell_start, counts, reach, dim, parts):
+    """The colours of _pairs_loop and each thread's tiles in each: returns (shape, bounds),
+    shape (colours, 4) int64 rows (p_out, p_in, ni, c_inner) (the colour's parities, its
+    tiles along the inner axis and the inner axis' colours), bounds (colours, parts + 1)
+    the tile ranges of :func:`split_by_load` by the tiles' entry counts."""
+    nx, ny, nzc = counts[0], counts[1], counts[2]
+    # tiles of `reach` cell layers: outer axis z (3D) or y (2D), 2 colours; inner axis y
+    # (3D only), 3 colours
+    if dim == 3:
+        n_outer = (nzc + reach - 1) // reach
+        n_inner = (ny + reach - 1) // reach
+        c_inner = 3
+    else:
+        n_outer = (ny + reach - 1) // reach
+        n_inner = 1
+        c_inner = 1
+    # entries in each row of cells (z, y): the tiles' loads
+    row_n = np.empty((nzc, ny))
+    for zr in range(nzc):
+        for yr in range(ny):
+            row = nx * (yr + ny * zr)
+            row_n[zr, yr] = cell_start[row + nx] - cell_start[row]
+    shape = np.empty((2 * c_inner, 4), dtype=np.int64)
+    bounds = np.empty((2 * c_inner, parts + 1), dtype=np.int64)
+    for colour in range(2 * c_inner):
+        p_out = colour % 2
+        p_in = colour // 2
+        no = (n_outer - p_out + 1) // 2
+        ni = (n_inner - p_in + c_inner - 1) // c_inner
+        load = np.zeros(no * ni)
+        for t in range(no * ni):
+            za, zb, ya, yb = _tile(t, p_out, p_in, ni, c_inner, reach, dim, nzc, ny)
+            for zr in range(za, zb):
+                for yr in range(ya, yb):
+                    load[t] += row_n[zr, yr]
+        b = split_by_load(load, parts)
+        for k in range(parts + 1):  # element by element: no row assignment's shape checks
+            bounds[colour, k] = b[k]
+        shape[colour, 0] = p_out
+        shape[colour, 1] = p_in
+        shape[colour, 2] = ni
+        shape[colour, 3] = c_inner
+    return shape, bounds
+
+
 @njit(inline="always")
 def _pairs_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts,
                 reach, s2, pc, parts):  # fmt: skip
@@ -472,120 +612,18 @@ def _pairs_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell
     (:func:`split_by_load`), not by their number: a tank's tiles above the water hold only
     wall particles, and an equal count of tiles per thread left the 3D dam break's step
     1.2-1.3 times faster on two threads than on one."""
-    inv = 1.0 / cell
-    eps = 1e-7 * cell
-    nz_reach = reach if dim == 3 else 0
-    nx, ny, nzc = counts[0], counts[1], counts[2]
-    # tiles of `reach` cell layers: outer axis z (3D) or y (2D), 2 colours; inner axis y
-    # (3D only), 3 colours
-    if dim == 3:
-        n_outer = (nzc + reach - 1) // reach
-        n_inner = (ny + reach - 1) // reach
-        c_inner = 3
-    else:
-        n_outer = (ny + reach - 1) // reach
-        n_inner = 1
-        c_inner = 1
-    n_rows = (2 * reach + 1) * (2 * reach + 1)
-    # entries in each row of cells (z, y): the tiles' loads
-    row_n = np.empty((nzc, ny))
-    for zr in range(nzc):
-        for yr in range(ny):
-            row = nx * (yr + ny * zr)
-            row_n[zr, yr] = cell_start[row + nx] - cell_start[row]
-    for colour in range(2 * c_inner):
-        p_out = colour % 2
-        p_in = colour // 2
-        no = (n_outer - p_out + 1) // 2
-        ni = (n_inner - p_in + c_inner - 1) // c_inner
-        load = np.zeros(no * ni)
-        for t in range(no * ni):
-            za, zb, ya, yb = _tile(t, p_out, p_in, ni, c_inner, reach, dim, nzc, ny)
-            for zr in range(za, zb):
-                for yr in range(ya, yb):
-                    load[t] += row_n[zr, yr]
-        bounds = split_by_load(load, parts)
+    # the colours' tile shapes and the threads' tile ranges (serial, a function of its own:
+    # outside the parallel loop's function they cost it no compile time)
+    shape, bounds = _colour_bounds(cell_start, counts, reach, dim, parts)
+    for colour in range(shape.shape[0]):
+        p_out = shape[colour, 0]
+        p_in = shape[colour, 1]
+        ni = shape[colour, 2]
+        c_inner = shape[colour, 3]
         for k in prange(parts):
-            for t in range(bounds[k], bounds[k + 1]):
-                # the tile's rows written out, not through _tile: with the call here the
-                # loop ran about 10 % slower on one thread (3 A/B pairs, dam-break column A2)
-                so = p_out + 2 * (t // ni)
-                si = p_in + c_inner * (t % ni)
-                if dim == 3:
-                    za = so * reach
-                    zb = min(za + reach, nzc)
-                    ya = si * reach
-                    yb = min(ya + reach, ny)
-                else:
-                    za = 0
-                    zb = 1
-                    ya = so * reach
-                    yb = min(ya + reach, ny)
-                # per-tile buffers, as small as they start (as before the split by load)
-                cap = _CAP0
-                buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
-                G = np.empty((_NR, cap))
-                T = np.empty((_NA, cap))
-                w = np.empty(_NA)  # scratch for the j-side weights of _scatter
-                row_lo = np.empty(n_rows, dtype=np.uint64)
-                row_hi = np.empty(n_rows, dtype=np.uint64)
-                for zr in range(za, zb):
-                    for yr in range(ya, yb):
-                        row = nx * (yr + ny * zr)
-                        for i in range(cell_start[row], cell_start[row + nx]):
-                            xi = X[i]
-                            yi = Y[i]
-                            zi = Z[i]
-                            fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
-                            x0 = max(cx - reach, 0)
-                            x1 = min(cx + reach, nx - 1)
-                            # the half-shell rows: their ranges first, then the scan
-                            nr = 0
-                            total = uint64(0)
-                            for dz in range(0, nz_reach + 1):
-                                z = cz + dz
-                                if z >= nzc:
-                                    continue
-                                # distance from x_i to the plane of cells z (0 for its own)
-                                tz = _gap(dz, z, fz, cell, eps)
-                                for dy in range(-reach if dz > 0 else 0, reach + 1):
-                                    y = cy + dy
-                                    if y < 0 or y >= ny:
-                                        continue
-                                    ty = _gap(dy, y, fy, cell, eps)
-                                    if ty * ty + tz * tz >= s2:  # the row is beyond the support
-                                        continue
-                                    base = nx * (y + ny * z)
-                                    lo = uint64(cell_start[base + x0])
-                                    hi = uint64(cell_start[base + x1 + 1])
-                                    if dy == 0 and dz == 0:  # own row: the entries after i
-                                        lo = uint64(i + 1)
-                                    if hi > lo:
-                                        row_lo[nr] = lo
-                                        row_hi[nr] = hi
-                                        nr += 1
-                                        total += hi - lo
-                            if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
-                                cap = 2 * total + 75
-                                buf = np.empty(cap + 8, dtype=np.uint64)
-                                G = np.empty((_NR, cap))
-                                T = np.empty((_NA, cap))
-                            wall_i = not FL[i]
-                            passive = not active[i]
-                            m = uint64(0)
-                            for r in range(nr):
-                                m = _scan(
-                                X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
-                                _NO_SELF, xi, yi, zi, s2, buf, m,
-                            )  # fmt: skip
-                            # the kernel id a constant: one compiled loop per kernel (_pair)
-                            ax, ay, az, dr, den = _pair_terms(kernel, R, buf, m, i, pc, G, T)
-                            A[i, 0] += ax
-                            A[i, 1] += ay
-                            A[i, 2] += az
-                            A[i, 3] += dr
-                            A[i, 4] += 0.5 * den
-                            _scatter(A, buf, m, T, R[_NR * i + _M], w)
+            _tiles_sums(kernel, bounds[colour, k], bounds[colour, k + 1], p_out, p_in, ni,
+                        c_inner, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell,
+                        counts, reach, s2, pc)  # fmt: skip
 
 
 @njit(inline="always")

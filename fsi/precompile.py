@@ -40,13 +40,13 @@ MIN_COLD_S = 3.0
 _ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
-def kernels(dim: int, contact: bool, kernel: str = "cubic") -> list[tuple]:
+def kernels(dim: int, contact: bool, kernel: str = "cubic", eos: str = "gruneisen") -> list[tuple]:
     """The first step's kernels, ``(name, dispatcher, argtypes, cost_s)`` each: the fluid's
-    in ``dim`` (2 or 3) with the smoothing kernel ``kernel``, and the contact's when
-    ``contact``."""
+    in ``dim`` (2 or 3) with the smoothing kernel ``kernel`` and the EOS ``eos``, and the
+    contact's when ``contact``."""
     from fluid_sph.precompile import step_kernels
 
-    ks = step_kernels(dim, kernel)
+    ks = step_kernels(dim, kernel, eos)
     if contact:
         from coupling.precompile import contact_kernels
 
@@ -215,13 +215,15 @@ def _enabled() -> bool:
     return cores >= 2 and numba.config.NUMBA_NUM_THREADS >= 2
 
 
-def start(dim: int, contact: bool, kernel: str = "cubic") -> Precompile | None:
+def start(
+    dim: int, contact: bool, kernel: str = "cubic", eos: str = "gruneisen"
+) -> Precompile | None:
     """Start the helper on its share of the cold kernels of a scene in ``dim`` with or
-    without contact, with the smoothing kernel ``kernel``; None where the split is off or
-    would not gain (see the module)."""
+    without contact, with the smoothing kernel ``kernel`` and the EOS ``eos``; None where
+    the split is off or would not gain (see the module)."""
     if not _enabled():
         return None
-    ks = kernels(dim, contact, kernel)
+    ks = kernels(dim, contact, kernel, eos)
     cold = [i for i, k in enumerate(ks) if not cached(k[1], k[2])]
     if sum(ks[i][3] for i in cold) < MIN_COLD_S:
         return None
@@ -242,6 +244,7 @@ def start(dim: int, contact: bool, kernel: str = "cubic") -> Precompile | None:
         [str(_ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
     )
     cmd = [sys.executable, "-m", "fsi.precompile", str(dim), "1" if contact else "0", kernel]
+    cmd += [eos]
     cmd += [folder, ";".join(",".join(map(str, g)) for g in order)]
     proc = subprocess.Popen(
         cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -256,7 +259,8 @@ def for_scene(module, values: dict) -> Precompile | None:
     parts = getattr(module, "PRECOMPILE", ())
     if "fluid" not in parts:
         return None
-    return start(int(values.get("dim", 3)), "contact" in parts, values.get("kernel", "cubic"))
+    dim, contact = int(values.get("dim", 3)), "contact" in parts
+    return start(dim, contact, values.get("kernel", "cubic"), values.get("eos", "gruneisen"))
 
 
 def build(module, values: dict, build_fn, log=sys.stderr):
@@ -284,11 +288,12 @@ def build(module, values: dict, build_fn, log=sys.stderr):
 
 
 def main(argv: list[str]) -> int:
-    """The helper: ``python -m fsi.precompile DIM CONTACT(0|1) KERNEL FOLDER I,J;K;...``
+    """The helper: ``python -m fsi.precompile DIM CONTACT(0|1) KERNEL EOS FOLDER I,J;K;...``
     compiles, in order, each group (``;``-separated lists of indices into :func:`kernels`)
     it can claim in FOLDER (Numba writes them to its cache)."""
-    dim, contact, kernel, folder, spec = int(argv[0]), argv[1] == "1", argv[2], argv[3], argv[4]
-    ks = kernels(dim, contact, kernel)
+    dim, contact, kernel, eos = int(argv[0]), argv[1] == "1", argv[2], argv[3]
+    folder, spec = argv[4], argv[5]
+    ks = kernels(dim, contact, kernel, eos)
     order = [[int(i) for i in g.split(",")] for g in spec.split(";") if g]
     _compile_groups(ks, order, folder, [])
     return 0

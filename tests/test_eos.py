@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fluid_sph.eos import EOSParams, invert, pressure, sound_speed
+from fluid_sph.eos import EOS_NAMES, EOSParams, invert, pressure, sound_speed
 
 RHO0 = 1000.0
 C = 1484.0
@@ -277,6 +277,28 @@ def test_vectorised_gruneisen_loop_is_the_scalar_law_bit_for_bit(params):
     c_ref = np.array([sound_speed_one(r, x, par) for r, x in zip(rho, e, strict=True)])
     np.testing.assert_array_equal(p, p_ref)
     np.testing.assert_array_equal(c, c_ref)
+
+
+@pytest.mark.parametrize("name", ["tait", "linear"])
+def test_the_other_laws_loop_is_the_scalar_law(name):
+    """Tait and linear have a parallel loop of their own (each law's loop compiles on its
+    first use only); it gives pressure_one and sound_speed_one."""
+    from fluid_sph.eos import eos_kernel, pressure_and_sound_speed, pressure_one, sound_speed_one
+
+    params = EOSParams(name=name, sound_speed=17.2, background=50.0)
+    rng = np.random.default_rng(4)
+    rho = rng.uniform(900.0, 1100.0, 300)
+    e = rng.uniform(-300.0, 1200.0, rho.size)
+    par = params.array()
+    p = np.empty_like(rho)
+    c = np.empty_like(rho)
+    pressure_and_sound_speed(rho, e, par, p, c)
+    p_ref = np.array([pressure_one(r, x, par) for r, x in zip(rho, e, strict=True)])
+    c_ref = np.array([sound_speed_one(r, x, par) for r, x in zip(rho, e, strict=True)])
+    np.testing.assert_array_equal(p, p_ref)
+    np.testing.assert_array_equal(c, c_ref)
+    assert eos_kernel(name) is eos_kernel(EOS_NAMES.index(name))
+    assert eos_kernel(name) is not eos_kernel("gruneisen")
 
 
 @pytest.mark.parametrize("c0", [C, 17.2])  # water, and the A1-A3 dam break's reduced C

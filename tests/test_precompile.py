@@ -30,18 +30,26 @@ def _missing(entries):
 
 
 @pytest.mark.parametrize(
-    "dim, kernel", [(2, "cubic"), (3, "cubic"), (2, "quartic"), (3, "wendland")]
-)
-def test_fluid_signatures_are_those_of_a_real_run(tmp_path, dim, kernel):
+    "dim, kernel, law",
+    [(2, "cubic", "gruneisen"), (3, "cubic", "gruneisen"), (2, "quartic", "tait"),
+     (3, "wendland", "linear")],
+)  # fmt: skip
+def test_fluid_signatures_are_those_of_a_real_run(tmp_path, dim, kernel, law):
     # a few steps of a dam break (sort, EOS, rates, leap-frog, the particle set-up's EOS
     # inversion, the probes' kernel): a signature that no call used would compile again
     fsi.run("dam-break", out=tmp_path, progress=False, dim=dim, dp=0.05, t_end=0.004,
-            field_interval=0, snapshot_times="none", kernel=kernel)  # fmt: skip
-    assert _missing(step_kernels(dim, kernel)) == []
+            field_interval=0, snapshot_times="none", kernel=kernel, eos=law)  # fmt: skip
+    listed = step_kernels(dim, kernel, law)
+    assert _missing(listed) == []
     # the pair loop is the scene's kernel's own (a first run compiles no other kernel's)
     loops = rates.RATES_PAIRS if dim == 3 else rates.RATES_GATHER
-    assert [name for name, *_ in step_kernels(dim, kernel) if "_rates_" in name] == [
+    assert [name for name, *_ in listed if "_rates_" in name] == [
         f"fluid_sph.rates.{loops[kernel_id(kernel)].__name__}"
+    ]
+    # and so is the EOS loop: the law's own
+    own = "gruneisen" if law == "gruneisen" else "other"
+    assert [name for name, *_ in listed if "_pressure_and_sound_speed" in name] == [
+        f"fluid_sph.eos._pressure_and_sound_speed_{own}"
     ]
 
 
@@ -120,7 +128,8 @@ def test_the_setup_kernels_are_those_a_scene_build_compiles(tmp_path):
     )
     from fluid_sph.precompile import SETUP
 
-    assert _python(probe, env) == sorted(SETUP)
+    listed = {k[0] for k in precompile.kernels(2, True)}  # SETUP names each EOS law's loop
+    assert _python(probe, env) == sorted(name for name in SETUP if name in listed)
 
 
 def _python(code, env):
@@ -148,7 +157,17 @@ def test_the_helper_fills_the_cache_another_process_loads(tmp_path):
     folder.mkdir()
     assert precompile.claim(str(folder), 1)
     spec = ";".join(str(i) for i in pick)
-    helper = [sys.executable, "-m", "fsi.precompile", "3", "0", "cubic", str(folder), spec]
+    helper = [
+        sys.executable,
+        "-m",
+        "fsi.precompile",
+        "3",
+        "0",
+        "cubic",
+        "gruneisen",
+        str(folder),
+        spec,
+    ]
     subprocess.run(helper, env=env, check=True, timeout=300, cwd=ROOT)
     assert _python(probe, env) == [True, False]
     (folder / "1.claim").unlink()
