@@ -460,8 +460,10 @@ def split_by_load(load, parts):
 def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, active, dim,
                 cell_start, origin, cell, counts, reach, s2, pc):  # fmt: skip
     """The pair sums of tiles [t0, t1) of the colour (p_out, p_in) of _pairs_loop: one
-    thread's share, compiled as a function of its own (not in the parallel loop's body,
-    whose parfor passes cost far more compile time). kernel: a literal (see _pair)."""
+    thread's share, compiled as a function of its own, not in the parallel loop's body,
+    whose parfor passes then cost more compile time (the 3D loop 6.6-7.4 s of CPU against
+    7.6-8.2 s, AMD EPYC; and the step ran about 10 % faster so, README). kernel: a literal
+    (see _pair)."""
     literally(kernel)
     inv = 1.0 / cell
     eps = 1e-7 * cell
