@@ -30,7 +30,8 @@ run, so that machines of different speed compare): the full step over the rates 
 the split of the step (search: order, EOS and cell list; rates; advance: leap-frog and
 guards; dt: the stable step), and the step's ratio again with the step and the rates alone
 called in turn (the repeated calls of the first figure keep the block's arrays in the caches
-from call to call; a step's rates find them where the step's other passes left them).
+from call to call; a step's rates find them where the step's other passes left them); with
+``--baseline`` the rates over the plain loop again, the two called in turn as well.
 ``--sort-ab`` times the step with the particles put in cell order every evaluation, every
 10 (the default) and never; ``--chunks-ab`` the counting
 sort serial against one chunk per thread (``neighbours.counting_sort_chunked``), alone and
@@ -389,6 +390,24 @@ def bench(n: int, dim: int, a, threads: int) -> None:
         print(
             f"{dim}D ratio rates / plain gather loop: {med_p / med:.2f}"
             + (" (goal >= 4)" if dim == 3 else "")
+        )
+        # the same ratio with the two interleaved call by call, so that both see the machine
+        # of that moment (on a VM whose speed swings within a minute, the medians above,
+        # taken a few seconds apart, gave 2.6 and 5.5 in two runs of the same tree)
+        w_plain, w_opt = [], []
+        for _ in range(max(a.repeat, 10)):
+            t0 = time.perf_counter()
+            plain_rates(*bargs)
+            t1 = time.perf_counter()
+            compute_rates(*args)
+            w_opt.append(time.perf_counter() - t1)
+            w_plain.append(t1 - t0)
+        mp, mo = statistics.median(w_plain), statistics.median(w_opt)
+        print(
+            f"{dim}D ratio rates / plain gather loop, interleaved: {mp / mo:.2f}"
+            + (" (goal >= 4)" if dim == 3 else "")
+            + f" (plain {mp * 1e3:.1f} ms, rates {mo * 1e3:.1f} ms, medians of {len(w_plain)} "
+            "alternating calls)"
         )
     sys.stdout.flush()
 
