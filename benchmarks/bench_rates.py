@@ -343,18 +343,11 @@ def bench(n: int, dim: int, a, threads: int) -> None:
         # the same ratio with the two interleaved call by call: each rates-alone call follows
         # a step, so both see the machine of that moment and caches the step has just used
         # (the repeated calls above keep the block's packed arrays hot between calls)
-        w_step, w_rates = [], []
-        for _ in range(max(a.repeat, 10)):
-            t0 = time.perf_counter()
-            solver.step()
-            t1 = time.perf_counter()
-            compute_rates(*args)
-            w_rates.append(time.perf_counter() - t1)
-            w_step.append(t1 - t0)
-        ms, mr = statistics.median(w_step), statistics.median(w_rates)
+        calls = max(a.repeat, 10)
+        ms, mr = interleaved(solver.step, lambda: compute_rates(*args), calls)
         print(
             f"{dim}D ratio full step / rates alone, interleaved: {mr / ms:.2f} (step "
-            f"{ms * 1e3:.1f} ms, rates alone {mr * 1e3:.1f} ms, medians of {len(w_step)} "
+            f"{ms * 1e3:.1f} ms, rates alone {mr * 1e3:.1f} ms, medians of {calls} "
             "alternating calls)"
         )
         if a.sort_ab:
@@ -394,22 +387,29 @@ def bench(n: int, dim: int, a, threads: int) -> None:
         # the same ratio with the two interleaved call by call, so that both see the machine
         # of that moment (on a VM whose speed swings within a minute, the medians above,
         # taken a few seconds apart, gave 2.6 and 5.5 in two runs of the same tree)
-        w_plain, w_opt = [], []
-        for _ in range(max(a.repeat, 10)):
-            t0 = time.perf_counter()
-            plain_rates(*bargs)
-            t1 = time.perf_counter()
-            compute_rates(*args)
-            w_opt.append(time.perf_counter() - t1)
-            w_plain.append(t1 - t0)
-        mp, mo = statistics.median(w_plain), statistics.median(w_opt)
+        calls = max(a.repeat, 10)
+        mp, mo = interleaved(lambda: plain_rates(*bargs), lambda: compute_rates(*args), calls)
         print(
             f"{dim}D ratio rates / plain gather loop, interleaved: {mp / mo:.2f}"
             + (" (goal >= 4)" if dim == 3 else "")
-            + f" (plain {mp * 1e3:.1f} ms, rates {mo * 1e3:.1f} ms, medians of {len(w_plain)} "
+            + f" (plain {mp * 1e3:.1f} ms, rates {mo * 1e3:.1f} ms, medians of {calls} "
             "alternating calls)"
         )
     sys.stdout.flush()
+
+
+def interleaved(first, second, calls: int) -> tuple[float, float]:
+    """Median wall seconds of ``first()`` and of ``second()`` over ``calls`` pairs, the two
+    called in turn, so that both see the machine of the same moment."""
+    t_first, t_second = [], []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        first()
+        t1 = time.perf_counter()
+        second()
+        t_second.append(time.perf_counter() - t1)
+        t_first.append(t1 - t0)
+    return statistics.median(t_first), statistics.median(t_second)
 
 
 def step_timing(solver, steps: int):

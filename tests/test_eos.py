@@ -259,11 +259,18 @@ def test_bad_parameters(kwargs, match):
         EOSParams(**kwargs)
 
 
-@pytest.mark.parametrize("params", [GRU, GRU_S, EOSParams(fixed_energy=e0)])
-def test_vectorised_gruneisen_loop_is_the_scalar_law_bit_for_bit(params):
-    """pressure_and_sound_speed runs Gruneisen through a branch-free loop of its own; it must
-    give exactly pressure_one and sound_speed_one (the solver's results, and the figures
-    measured with them, depend on those bits: see the default dam break in the README)."""
+@pytest.mark.parametrize(
+    "params",
+    [GRU, GRU_S, EOSParams(fixed_energy=e0), EOSParams(name="tait", sound_speed=17.2,
+     background=50.0), EOSParams(name="linear", sound_speed=17.2, background=50.0)],
+    ids=["gruneisen", "gruneisen-s", "gruneisen-fixed-e", "tait", "linear"],
+)  # fmt: skip
+def test_each_laws_loop_is_the_scalar_law_bit_for_bit(params):
+    """pressure_and_sound_speed runs Gruneisen through a branch-free loop of its own, and
+    Tait and linear through another (each law's loop compiles on its first use only); they
+    must give exactly pressure_one and sound_speed_one (the solver's results, and the
+    figures measured with them, depend on those bits: see the default dam break in the
+    README)."""
     from fluid_sph.eos import pressure_and_sound_speed, pressure_one, sound_speed_one
 
     rng = np.random.default_rng(3)
@@ -279,26 +286,13 @@ def test_vectorised_gruneisen_loop_is_the_scalar_law_bit_for_bit(params):
     np.testing.assert_array_equal(c, c_ref)
 
 
-@pytest.mark.parametrize("name", ["tait", "linear"])
-def test_the_other_laws_loop_is_the_scalar_law(name):
-    """Tait and linear have a parallel loop of their own (each law's loop compiles on its
-    first use only); it gives pressure_one and sound_speed_one."""
-    from fluid_sph.eos import eos_kernel, pressure_and_sound_speed, pressure_one, sound_speed_one
+def test_each_law_has_its_own_loop():
+    from fluid_sph.eos import eos_kernel
 
-    params = EOSParams(name=name, sound_speed=17.2, background=50.0)
-    rng = np.random.default_rng(4)
-    rho = rng.uniform(900.0, 1100.0, 300)
-    e = rng.uniform(-300.0, 1200.0, rho.size)
-    par = params.array()
-    p = np.empty_like(rho)
-    c = np.empty_like(rho)
-    pressure_and_sound_speed(rho, e, par, p, c)
-    p_ref = np.array([pressure_one(r, x, par) for r, x in zip(rho, e, strict=True)])
-    c_ref = np.array([sound_speed_one(r, x, par) for r, x in zip(rho, e, strict=True)])
-    np.testing.assert_array_equal(p, p_ref)
-    np.testing.assert_array_equal(c, c_ref)
-    assert eos_kernel(name) is eos_kernel(EOS_NAMES.index(name))
-    assert eos_kernel(name) is not eos_kernel("gruneisen")
+    for name in EOS_NAMES:
+        assert eos_kernel(name) is eos_kernel(EOS_NAMES.index(name))
+    assert eos_kernel("tait") is eos_kernel("linear")
+    assert eos_kernel("tait") is not eos_kernel("gruneisen")
 
 
 @pytest.mark.parametrize("c0", [C, 17.2])  # water, and the A1-A3 dam break's reduced C
