@@ -169,3 +169,19 @@ def test_mirror_ghosts_image_every_particle_within_a_support_and_the_corner(n_pl
     assert np.array_equal(xg, np.array([p for _, p, _ in ref]))
     assert np.array_equal(vg, np.array([u for _, _, u in ref]))
     assert (n_planes == 2) == any(np.all(p[:2] < 0.0) for _, p, _ in ref)  # corner images
+
+
+def test_take_is_numpys_gather_for_every_field_dtype():
+    """take (float64 through its int64 view, int64, int8 through numpy, 2D rows) returns
+    a[order] bit for bit, NaN payloads and signed zeros included, with a.dtype kept."""
+    rng = np.random.default_rng(5)
+    n = 1001
+    order = rng.permutation(n).astype(np.int64)
+    f = rng.standard_normal(n)
+    f[[3, 7, 11]] = [np.nan, -0.0, np.inf]
+    fields = [f, rng.integers(-(2**62), 2**62, n), rng.integers(0, 3, n).astype(np.int8),
+              rng.standard_normal((n, 3))]  # fmt: skip
+    for a in fields:
+        got = nb.take(a, order)
+        assert got.dtype == a.dtype and got.shape == a.shape
+        np.testing.assert_array_equal(got.view(np.uint8), a[order].view(np.uint8))

@@ -135,3 +135,40 @@ def test_forces_on_a_few_particles_equal_the_dense_form():
     assert np.allclose(sparse_s.state.acc[k] - dense_s.state.acc[k], 2 * step, rtol=1e-12)
     with pytest.raises(ValueError, match=r"forces must have shape \(2, 3\)"):
         sparse_s.add_forces(f[:3], idx[:2])
+
+
+def test_the_leapfrog_sums_do_not_depend_on_the_threads():
+    """integrator.leapfrog sums its energies over fixed chunks in a fixed order: the same
+    bits on one thread as on two (the state update is per particle either way)."""
+    import numba
+
+    from fluid_sph import integrator
+
+    rng = np.random.default_rng(6)
+    n, dim = 5003, 3
+    base = dict(x=rng.uniform(0, 1, (n, dim)), v=rng.standard_normal((n, dim)),
+                rho=rng.uniform(990, 1010, n), e=rng.uniform(0, 300, n), m=np.full(n, 1e-3),
+                acc=rng.standard_normal((n, dim)), drho=rng.standard_normal(n),
+                de=rng.standard_normal(n), kind=rng.integers(0, 3, n).astype(np.int8))  # fmt: skip
+    out = []
+    threads = numba.get_num_threads()
+    try:
+        for t in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(t)
+            s = {k: v.copy() for k, v in base.items()}
+            sums = integrator.leapfrog(
+                s["x"], s["v"], s["rho"], s["e"], s["m"], s["acc"], s["drho"], s["de"],
+                s["kind"], 1e-4, 1.1e-4, np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, -9.81]),
+                500.0, 2000.0, np.full(dim, -1.0), np.full(dim, 2.0),
+            )  # fmt: skip
+            out.append((sums, s))
+    finally:
+        numba.set_num_threads(threads)
+    assert out[0][0] == out[1][0]
+    for k in base:
+        np.testing.assert_array_equal(out[0][1][k], out[1][1][k])
+    # the sums are those of the particles: kinetic energy of level k of the fluid
+    fl = base["kind"] == 0
+    vk = base["v"] + 0.5 * (0.5 * (1e-4 + 1.1e-4)) * base["acc"]
+    ke = 0.5 * np.sum(base["m"][fl, None] * vk[fl] ** 2)
+    assert out[0][0][0] == pytest.approx(ke, rel=1e-12)
