@@ -223,6 +223,8 @@ def eos_kernel(law: int | str):
     """The Numba kernel of :func:`pressure_and_sound_speed` for the law ``law`` (an id of
     ``EOS_NAMES`` or its name): each law's loop compiles on its own, on first use."""
     if isinstance(law, str):
+        if law not in EOS_NAMES:
+            raise ValueError(f"eos = {law!r} is not one of {', '.join(EOS_NAMES)}")
         law = EOS_NAMES.index(law)
     return (
         _pressure_and_sound_speed_gruneisen if law == GRUNEISEN else _pressure_and_sound_speed_other

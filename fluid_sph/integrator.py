@@ -128,7 +128,8 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
     # depend on the threads, and the parallel loop compiles in a fraction of the time of
     # one with six reductions
     nc = min(_LF_CHUNKS, max(n, 1))
-    part = np.empty((nc, 6))
+    part = np.empty((nc, 5))
+    bad = np.empty(nc, dtype=np.int64)
     for c in prange(nc):
         s0, s1, s2, s3, s4, s5 = _leapfrog_range(
             (n * c) // nc, (n * (c + 1)) // nc, x, v, rho, e, m, acc, drho, de, kind, kick,
@@ -139,21 +140,21 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
         part[c, 2] = s2
         part[c, 3] = s3
         part[c, 4] = s4
-        part[c, 5] = s5
+        bad[c] = s5
     ke = 0.0
     pe = 0.0
     ue = 0.0
     pw = 0.0
     ma2 = 0.0
-    suspects = 0.0
+    suspects = 0
     for c in range(nc):
         ke += part[c, 0]
         pe += part[c, 1]
         ue += part[c, 2]
         pw += part[c, 3]
         ma2 += part[c, 4]
-        suspects += part[c, 5]
-    return ke, pe, ue, pw, ma2, int(suspects)
+        suspects += bad[c]
+    return ke, pe, ue, pw, ma2, suspects
 
 
 @njit(cache=True)

@@ -70,9 +70,7 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
     if dim not in (2, 3):
         raise ValueError(f"dim = {dim!r} is not one of (2, 3)")
     k = kernel_id(kernel)
-    if eos_law not in eos.EOS_NAMES:
-        raise ValueError(f"eos_law = {eos_law!r} is not one of {', '.join(eos.EOS_NAMES)}")
-    law = eos.eos_kernel(eos_law)
+    law = eos.eos_kernel(eos_law)  # a clear error for an unknown law
     n = 4
     x = np.zeros((n, dim))  # positions, velocities, accelerations: (N, dim) float64, C order
     f = np.zeros(n)  # per-particle float64 fields: m, rho, e, p, c, drho, de

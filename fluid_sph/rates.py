@@ -461,9 +461,9 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
                 cell_start, origin, cell, counts, reach, s2, pc):  # fmt: skip
     """The pair sums of tiles [t0, t1) of the colour (p_out, p_in) of _pairs_loop: one
     thread's share, compiled as a function of its own, not in the parallel loop's body,
-    whose parfor passes then cost more compile time (the 3D loop 6.6-7.4 s of CPU against
-    7.6-8.2 s, AMD EPYC; and the step ran about 10 % faster so, README). kernel: a literal
-    (see _pair)."""
+    whose parfor passes then cost more compile time (``bench_compile.py --alone
+    _rates_pairs_0``, AMD EPYC: 6.9-7.8 s of CPU against 10.0-11.2 s; and the step ran
+    13-15 % faster so, README). kernel: a literal (see _pair)."""
     literally(kernel)
     inv = 1.0 / cell
     eps = 1e-7 * cell
@@ -683,7 +683,8 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
 # kernel it uses, not all three as when the id was a run-time argument with a branch per
 # kernel (``benchmarks/bench_compile.py``, AMD EPYC: the 3D loop 9-11 s of CPU against 13-17
 # s, 2D 4.4 against 7.7 s). The loops are inlined at Numba's IR level, so their prange is
-# each wrapper's.
+# each wrapper's. Written out, not made by a factory: closures from one factory share a
+# qualified name, and so one entry of Numba's cache index, and would load each other's code.
 @njit(cache=True, parallel=True, error_model="numpy")
 def _rates_pairs_0(X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell, counts, reach,
                    s2, pc, parts):  # fmt: skip

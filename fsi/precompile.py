@@ -243,8 +243,7 @@ def start(
     env["PYTHONPATH"] = os.pathsep.join(
         [str(_ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
     )
-    cmd = [sys.executable, "-m", "fsi.precompile", str(dim), "1" if contact else "0", kernel]
-    cmd += [eos]
+    cmd = [sys.executable, "-m", "fsi.precompile", str(dim), "1" if contact else "0", kernel, eos]
     cmd += [folder, ";".join(",".join(map(str, g)) for g in order)]
     proc = subprocess.Popen(
         cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,

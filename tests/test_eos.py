@@ -293,6 +293,8 @@ def test_each_law_has_its_own_loop():
         assert eos_kernel(name) is eos_kernel(EOS_NAMES.index(name))
     assert eos_kernel("tait") is eos_kernel("linear")
     assert eos_kernel("tait") is not eos_kernel("gruneisen")
+    with pytest.raises(ValueError, match="eos = 'stiff' is not one of gruneisen, tait, linear"):
+        eos_kernel("stiff")
 
 
 @pytest.mark.parametrize("c0", [C, 17.2])  # water, and the A1-A3 dam break's reduced C

@@ -157,17 +157,8 @@ def test_the_helper_fills_the_cache_another_process_loads(tmp_path):
     folder.mkdir()
     assert precompile.claim(str(folder), 1)
     spec = ";".join(str(i) for i in pick)
-    helper = [
-        sys.executable,
-        "-m",
-        "fsi.precompile",
-        "3",
-        "0",
-        "cubic",
-        "gruneisen",
-        str(folder),
-        spec,
-    ]
+    helper = [sys.executable, "-m", "fsi.precompile", "3", "0", "cubic", "gruneisen",
+              str(folder), spec]  # fmt: skip
     subprocess.run(helper, env=env, check=True, timeout=300, cwd=ROOT)
     assert _python(probe, env) == [True, False]
     (folder / "1.claim").unlink()

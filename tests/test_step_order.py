@@ -16,6 +16,7 @@ speed in velocity sit between the two by orders of magnitude.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -137,11 +138,12 @@ def test_forces_on_a_few_particles_equal_the_dense_form():
         sparse_s.add_forces(f[:3], idx[:2])
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two Numba threads")
 def test_the_leapfrog_sums_do_not_depend_on_the_threads():
     """integrator.leapfrog sums its energies over fixed chunks in a fixed order: the same
-    bits on one thread as on two (the state update is per particle either way)."""
-    import numba
-
+    bits on one thread as on two (the state update is per particle either way), and the
+    sums are those of all the particles (a chunk bound that dropped or repeated one would
+    move them by far more than the round-off of 5,000 terms, the rel=1e-12 below)."""
     from fluid_sph import integrator
 
     rng = np.random.default_rng(6)
@@ -150,16 +152,19 @@ def test_the_leapfrog_sums_do_not_depend_on_the_threads():
                 rho=rng.uniform(990, 1010, n), e=rng.uniform(0, 300, n), m=np.full(n, 1e-3),
                 acc=rng.standard_normal((n, dim)), drho=rng.standard_normal(n),
                 de=rng.standard_normal(n), kind=rng.integers(0, 3, n).astype(np.int8))  # fmt: skip
+    base["rho"][[17, 2600, 4999]] = 3000.0  # three suspects, in three chunks
+    dt_prev, dt = 1e-4, 1.1e-4
+    wall_v, g = np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, -9.81])
     out = []
     threads = numba.get_num_threads()
     try:
-        for t in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+        for t in (1, 2):
             numba.set_num_threads(t)
             s = {k: v.copy() for k, v in base.items()}
             sums = integrator.leapfrog(
                 s["x"], s["v"], s["rho"], s["e"], s["m"], s["acc"], s["drho"], s["de"],
-                s["kind"], 1e-4, 1.1e-4, np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, -9.81]),
-                500.0, 2000.0, np.full(dim, -1.0), np.full(dim, 2.0),
+                s["kind"], dt_prev, dt, wall_v, g, 500.0, 2000.0, np.full(dim, -1.0),
+                np.full(dim, 2.0),
             )  # fmt: skip
             out.append((sums, s))
     finally:
@@ -167,8 +172,14 @@ def test_the_leapfrog_sums_do_not_depend_on_the_threads():
     assert out[0][0] == out[1][0]
     for k in base:
         np.testing.assert_array_equal(out[0][1][k], out[1][1][k])
-    # the sums are those of the particles: kinetic energy of level k of the fluid
+    ke, pe, ue, pw, ma2, suspects = out[0][0]
     fl = base["kind"] == 0
-    vk = base["v"] + 0.5 * (0.5 * (1e-4 + 1.1e-4)) * base["acc"]
-    ke = 0.5 * np.sum(base["m"][fl, None] * vk[fl] ** 2)
-    assert out[0][0][0] == pytest.approx(ke, rel=1e-12)
+    mw = base["kind"] == 2
+    m = base["m"]
+    vk = base["v"] + 0.5 * (0.5 * (dt_prev + dt)) * base["acc"]  # level k: (v^-1/2 + v^+1/2)/2
+    assert ke == pytest.approx(0.5 * np.sum(m[fl, None] * vk[fl] ** 2), rel=1e-12)
+    assert pe == pytest.approx(-np.sum(m[fl] * (base["x"][fl] @ g)), rel=1e-12)
+    assert ue == pytest.approx(np.sum(m * base["e"]), rel=1e-12)
+    assert pw == pytest.approx(-np.sum(m[mw] * (base["acc"][mw] @ wall_v)), rel=1e-12)
+    assert ma2 == pytest.approx(np.sum(m[fl, None] * base["acc"][fl] ** 2), rel=1e-12)
+    assert suspects == 3
