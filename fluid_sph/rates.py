@@ -60,8 +60,12 @@ Implementation (for speed; the physics is that of the plain gather loop in
    the diffusion term is formed outside them (``_psi``), so no cancellation is
    reassociated. It returns particle i's sums and leaves the j-side terms in a buffer that
    ``_scatter`` adds to the neighbours, 4 at a time (``simd.make_scatter_add4``, with the
-   same multiply and add per entry as a scalar loop). ``tests/test_rates_consistency.py``
-   checks the result against a plain all-pairs reference to 1e-9 relative.
+   same multiply and add per entry as a scalar loop). The neighbours are padded to a
+   multiple of 4 with a far, massless dummy record, so the vector loop leaves no pair to a
+   scalar remainder, and both functions are inlined into the per-thread function
+   ``_tiles_sums`` (together 7-8 % off the 3D loop, ``benchmarks/bench_ab.py``).
+   ``tests/test_rates_consistency.py`` checks the result against a plain all-pairs
+   reference to 1e-9 relative.
 
 A degenerate input (two particles at the same position, rho = 0) gives inf/NaN in the rates,
 which the solver's guards report, rather than a ZeroDivisionError.
@@ -94,6 +98,8 @@ _FM = {"reassoc", "contract", "nsz", "arcp"}
 _CAP0 = 600
 #: particles per prange task of the gather form
 _NCHUNK = 256
+#: the dummy record's coordinates (m): beyond any support, and its squares stay finite
+_FAR = 1e10
 #: 'no particle to exclude' for _scan (the half-shell rows never contain i)
 _NO_SELF = np.uint64(2**64 - 1)
 
@@ -246,7 +252,7 @@ def _pair_sums(kernel, R, buf, m, i, pc):
     return ax, ay, az, dr, den
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FM)
+@njit(cache=True, error_model="numpy", fastmath=_FM, inline="always")
 def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     """Pair terms of particle i with its m half-shell neighbours buf[:m] (the symmetric
     form, used in 3D). pc: the pair constants (invh, wfac, eta2, dd, ghc, gx, gy, gz,
@@ -256,15 +262,23 @@ def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     leaves in T[:, k] what particle j receives, before the factor m_i: the acceleration
     vector with its sign for i (j gets -m_i T[0:3, k]), drho/dt (m_i T[3, k]) and 2 de/dt
     (m_i T[4, k] / 2). The neighbours' records are first copied into G (fields, k), 4 at a
-    time (simd.make_gather4; buf is padded to a multiple of 4 with i itself): with
-    contiguous operands and results LLVM vectorises the loop. kernel: a literal (see _pair).
+    time (simd.make_gather4): with contiguous operands and results LLVM vectorises the loop.
+    buf is padded to a multiple of 4 with the dummy record that _pack puts after the last
+    entry (far away, massless: its terms are exactly 0), and the loop runs over the padded
+    count, so no pair is left to a scalar remainder (1-2 % faster; the sums differ from the
+    unpadded loop's in the last bits only, as they are added in other vector lanes).
+
+    Inlined (at Numba's IR level) into _tiles_sums, with _scatter: as a call per particle
+    it cost 8-10 % of the 3D loop (``benchmarks/bench_ab.py``, AMD EPYC). kernel: a literal
+    there (see _pair).
     """
-    literally(kernel)
     invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah = pc
+    dummy = uint64((R.shape[0] - 4) // _NR - 1)  # _pack's dummy record
     for k in range(3):
-        buf[m + uint64(k)] = i
+        buf[m + uint64(k)] = dummy
     cap = uint64(G.shape[1])
-    for k in range(0, m, 4):
+    m4 = (m + uint64(3)) & ~uint64(3)
+    for k in range(0, m4, 4):
         _gather4(R, buf, uint64(k), G, cap)
     xi, yi, zi, vxi, vyi, vzi, rhoi, pri, ci, iri, fluid_i = _own(R, i)
     ddi = dd * fluid_i  # density diffusion, fluid-fluid pairs only
@@ -275,7 +289,7 @@ def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     az = 0.0
     dr = 0.0
     den = 0.0
-    for k in range(m):
+    for k in range(m4):
         mj = G[_M, k]
         rhoj = G[_RHO, k]
         cont, fpsi, irf, ep, tx, ty, tz = _pair(
@@ -296,7 +310,7 @@ def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     return ax, ay, az, dr, den
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _scatter(A, buf, m, T, mi, w):
     """A[buf[k], f] += w[f] T[f, k] for the m pairs: the j-side terms of _pair_terms of a
     particle of mass mi, with w = (-mi, -mi, -mi, mi, mi / 2) (written into the scratch
@@ -319,14 +333,15 @@ def _scatter(A, buf, m, T, mi, w):
 @njit(cache=True, parallel=True, error_model="numpy")
 def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active):
     """Packed copies for the loops, gathered from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
-    R: _NR N + 4; A: (N, _NA); active: N + 4, with N = len(pos_src)): entry i of the packed
+    R: _NR (N + 1) + 4; A: (N, _NA); active: N + 4, with N = len(pos_src)): entry i of the packed
     (cell-ordered) arrays is position x[pos_src[i]], velocity v[pos_src[i]] and the values
     m, rho, P/rho^2 (formed here from p and rho), c, kind of particle val_src[i] (pos_src =
     val_src without symmetry images; an image takes its position from the extended x and its
     values from the particle it copies); active[i] = pos_src[i] < n_own (the entries whose
     rates are written). X, Y, Z: positions for the search, padded for its blocks of 4; FL:
-    fluid flags; R: the records for the pair terms (padded for simd's gather4); A: zeroed
-    per-particle sums."""
+    fluid flags; R: the records for the pair terms, then a dummy record N that pads the 3D
+    pair loop's blocks of 4 (_pair_terms: at 1e10 m, massless, so its pair terms are 0 and
+    finite), then padding for simd's gather4; A: zeroed per-particle sums."""
     n = pos_src.shape[0]
     dim = x.shape[1]
     for k in range(n, n + 4):
@@ -335,8 +350,12 @@ def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, 
         Z[k] = 0.0
         FL[k] = False
         active[k] = False
-    for k in range(_NR * n, _NR * n + 4):
+    for k in range(_NR * n, _NR * (n + 1) + 4):
         R[k] = 0.0
+    for d in range(3):
+        R[_NR * n + _X + d] = _FAR
+    R[_NR * n + _RHO] = 1.0
+    R[_NR * n + _IRS] = 1.0
     for i in prange(n):
         b = _NR * i
         ip = pos_src[i]
@@ -379,20 +398,23 @@ class PackBuffers:
             self._y = np.empty(cap + 4)
             self._z = np.empty(cap + 4)
             self._fl = np.empty(cap + 4, dtype=np.bool_)
-            self._r = np.empty(_NR * cap + 4)
+            self._r = np.empty(_NR * (cap + 1) + 4)
             self._a = np.empty((cap, _NA))
             self._act = np.empty(cap + 4, dtype=np.bool_)
             self.capacity = cap
         return (
             self._x[: n + 4], self._y[: n + 4], self._z[: n + 4], self._fl[: n + 4],
-            self._r[: _NR * n + 4], self._a[:n], self._act[: n + 4],
+            self._r[: _NR * (n + 1) + 4], self._a[:n], self._act[: n + 4],
         )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cell_of(xi, yi, zi, origin, inv, counts, dim):
     """Cell coordinates (position - origin) / cell side and the clamped cell indices of the
-    point (xi, yi, zi); the z index is 0 in 2D."""
+    point (xi, yi, zi); the z index is 0 in 2D. The same operations as
+    ``neighbours.cell_index``, so a particle finds the cell the counting sort put it in: not
+    inlined at Numba's IR level, where it would take the fastmath flags of _tiles_sums
+    (which may turn (x - o) * (1 / cell) into (x - o) / cell, an ulp apart)."""
     fx = (xi - origin[0]) * inv
     fy = (yi - origin[1]) * inv
     fz = (zi - origin[2]) * inv
@@ -456,14 +478,20 @@ def split_by_load(load, parts):
     return b
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FM)
 def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, active, dim,
                 cell_start, origin, cell, counts, reach, s2, pc):  # fmt: skip
     """The pair sums of tiles [t0, t1) of the colour (p_out, p_in) of _pairs_loop: one
     thread's share, compiled as a function of its own, not in the parallel loop's body,
     whose parfor passes then cost more compile time (``bench_compile.py --alone
     _rates_pairs_0``, AMD EPYC: 6.9-7.8 s of CPU against 10.0-11.2 s; and the step ran
-    13-15 % faster so, README). kernel: a literal (see _pair)."""
+    13-15 % faster so, README). kernel: a literal (see _pair).
+
+    Compiled with the pair loop's fastmath flags, which _pair_terms, inlined here, needs
+    for its vector sums. They leave the search exact: the distance test is simd.mask4's
+    own IR (no flags), _scan and _gap are functions of their own (LLVM keeps their flags
+    when it inlines them), and what is left here (cell coordinates, one row test against
+    s2 of gaps already shortened by eps) can change by an ulp at most, far below eps."""
     literally(kernel)
     inv = 1.0 / cell
     eps = 1e-7 * cell

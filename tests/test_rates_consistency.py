@@ -321,6 +321,42 @@ def test_pack_buffers_reused_across_sizes_give_the_same_rates():
     assert buffers.capacity >= n
 
 
+@pytest.mark.parametrize("kernel", ["cubic", "quartic", "wendland"])
+def test_the_dummy_record_that_pads_the_3d_pair_blocks_adds_exactly_nothing(kernel):
+    # the 3D pair loop pads each particle's neighbours to a multiple of 4 with the record
+    # that _pack writes after the last entry, and evaluates the padded pairs with the rest:
+    # their terms must be exactly zero (not merely small) and finite for any particle of a
+    # scene, so that no sum changes; the record must also be massless, which zeroes i's sums
+    # even if a term were not
+    s = scene(3, seed=5)
+    n = s["x"].shape[0]
+    buffers = rates.PackBuffers()
+    X, Y, Z, FL, R, A, active = buffers.views(n)
+    idx = np.arange(n)
+    rates._pack(
+        s["x"], s["v"], s["m"], s["rho"], s["p"], s["c"], s["kind"], idx, idx, n, X, Y, Z, FL,
+        R, A, active,
+    )  # fmt: skip
+    dummy = R[rates._NR * n : rates._NR * (n + 1)]
+    assert dummy[rates._M] == 0.0
+    h = 1.3 * s["dp"]
+    kid = kernel_id(kernel)
+    assert np.all(np.abs(dummy[:3] - s["x"].max()) > 1e6 * SUPPORT[kid] * h)
+    pc = rates._pair_constants(3, h, 1.0, 0.0015, 0.02, 0.1, np.array([0, 0, -9.81]), RHO0, C0)
+    invh, wfac, eta2, _dd, ghc, gx, gy, gz, two_mu, ah = pc
+    for i in range(0, n, 7):
+        b = rates._NR * i
+        terms = rates._pair(
+            *(R[b : b + 3] - dummy[:3]), *(R[b + 3 : b + 6] - dummy[3:6]), R[b + rates._RHO],
+            dummy[rates._RHO], R[b + rates._PR2] + dummy[rates._PR2],
+            R[b + rates._C] + dummy[rates._C], dummy[rates._IRS], two_mu * abs(R[b + rates._IRS]),
+            kid, invh, wfac, eta2, ghc, gx, gy, gz, ah,
+        )  # fmt: skip
+        cont, fpsi, _irf, ep, tx, ty, tz = terms  # _irf: the dummy's 1/rho, not a term
+        assert (cont, fpsi, ep, tx, ty, tz) == (0.0,) * 6, (i, terms)
+        assert np.all(np.isfinite(terms)), (i, terms)
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_returned_step_limits_are_those_of_the_written_fluid_rates(dim):
     # compute_rates returns max(c + |v|) and max|a| of the fluid entries it writes, for the

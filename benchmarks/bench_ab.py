@@ -1,0 +1,131 @@
+"""A/B of the rates kernel against another checkout, in one process, the two called in turn.
+
+This VM's speed drifts by 20-50 % from minute to minute, so two benchmark runs one after the
+other (one per tree) compare the machine as much as the code. This script loads
+``fluid_sph/rates.py`` of another checkout (``--against DIR``, e.g. a ``git worktree`` of
+an older commit) as a second package beside this tree's, builds the block of
+``bench_rates.py`` once (3D: ``--n``^3 particles, 2D: ``--n2d``^2), checks that both give the
+same rates (the largest deviation over the largest value, per output), and then times
+``compute_rates`` of the two in turn for ``--rounds`` rounds, the order swapped every round,
+so that the drift falls on both alike.
+
+It prints the CPU model, each tree's median and p25 (ms), and the ratio other / this of
+the per-round times (median, and the p25-p75 range): above 1, this tree is faster.
+
+Usage::
+
+    git worktree add /tmp/old <rev>   # or git clone . /tmp/old && git -C /tmp/old checkout <rev>
+    .venv/bin/python benchmarks/bench_ab.py --against /tmp/old [--dim 3] [--threads 2]
+                                            [--rounds 20] [--n 54] [--n2d 400]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import inspect
+import pathlib
+import statistics
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+ALIAS = "fluid_sph_ab"
+
+
+def _parse(argv):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--against", required=True, help="the other checkout (its root folder)")
+    ap.add_argument("--dim", type=int, default=3, choices=(2, 3))
+    ap.add_argument("--threads", type=int, default=None, help="Numba threads (default: all)")
+    ap.add_argument("--rounds", type=int, default=20)
+    ap.add_argument("--n", type=int, default=54, help="3D block edge (particles)")
+    ap.add_argument("--n2d", type=int, default=400, help="2D block edge (particles)")
+    a = ap.parse_args(argv)
+    if a.rounds < 3:
+        ap.error(f"--rounds = {a.rounds}: at least 3 are needed for a median and quartiles")
+    return a
+
+
+def load_other(root: pathlib.Path):
+    """The other checkout's ``fluid_sph.rates``, imported as ``fluid_sph_ab.rates``."""
+    pkg = root / "fluid_sph"
+    if not (pkg / "rates.py").is_file():
+        raise SystemExit(f"--against {root}: no fluid_sph/rates.py there (not a checkout?)")
+    if pkg.resolve() == (ROOT / "fluid_sph").resolve():
+        raise SystemExit(f"--against {root}: that is this checkout; give another one")
+    spec = importlib.util.spec_from_file_location(
+        ALIAS, pkg / "__init__.py", submodule_search_locations=[str(pkg)]
+    )
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[ALIAS] = mod
+    spec.loader.exec_module(mod)
+    return importlib.import_module(f"{ALIAS}.rates")
+
+
+def _quartiles(values):
+    q = statistics.quantiles(values, n=4)
+    return q[0], statistics.median(values), q[2]
+
+
+def main(argv=None) -> None:
+    a = _parse(argv)
+    import bench_rates as br
+    import numba
+    import numpy as np
+
+    from fluid_sph import rates as this
+    from fluid_sph.eos import pressure_and_sound_speed
+
+    other = load_other(pathlib.Path(a.against))
+    if inspect.signature(other.compute_rates) != inspect.signature(this.compute_rates):
+        raise SystemExit(
+            "--against: its rates.compute_rates takes other arguments than this tree's; "
+            "this script compares two versions of the same entry point"
+        )
+    threads = a.threads or numba.config.NUMBA_NUM_THREADS
+    numba.set_num_threads(threads)
+    n = a.n if a.dim == 3 else a.n2d
+    state, cfg = br.make_state(n, a.dim, threads)
+    pressure_and_sound_speed(state.rho, state.e, cfg.eos.array(), state.p, state.c)
+    args, _plain, _grid, out = br.prepare(state, cfg)
+    calls = {
+        "this": (this.compute_rates, args[:-1] + (this.PackBuffers(),)),
+        "other": (other.compute_rates, args[:-1] + (other.PackBuffers(),)),
+    }
+    results = {}
+    for name, (fn, fargs) in calls.items():  # compile or load, and keep each one's rates
+        fn(*fargs)
+        results[name] = [o.copy() for o in out]
+    dev = [
+        float(np.abs(p - q).max() / np.abs(p).max())
+        for p, q in zip(results["this"], results["other"], strict=True)
+    ]
+    times = {name: [] for name in calls}
+    for r in range(a.rounds):
+        order = ("this", "other") if r % 2 == 0 else ("other", "this")
+        for name in order:
+            fn, fargs = calls[name]
+            t0 = time.perf_counter()
+            fn(*fargs)
+            times[name].append(time.perf_counter() - t0)
+    print(f"CPU: {br.cpu_model()}")
+    print(
+        f"{a.dim}D block, {state.n} particles, {threads} thread(s), {a.rounds} rounds; this "
+        f"tree {ROOT}, other {pathlib.Path(a.against).resolve()}"
+    )
+    print(f"  max deviation / max value (acc, drho, de): {dev[0]:.1e} {dev[1]:.1e} {dev[2]:.1e}")
+    for name in calls:
+        q1, med, _q3 = _quartiles(times[name])
+        print(f"  {name:5s}: median {med * 1e3:.2f} ms, p25 {q1 * 1e3:.2f} ms")
+    ratio = [o / t for o, t in zip(times["other"], times["this"], strict=True)]
+    q1, med, q3 = _quartiles(ratio)
+    print(f"  ratio other / this (per round): median {med:.3f} (p25 {q1:.3f}, p75 {q3:.3f})")
+
+
+if __name__ == "__main__":
+    main()
