@@ -25,6 +25,22 @@ from .eos import EOSParams, invert, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
 from .state import FLUID, ParticleState
 
+#: below this many particles (fluid and boundary) a solver runs one Numba thread by default:
+#: tiny problems lose more to the threads' synchronisation than a second core gives.
+#: ``benchmarks/bench_threads.py``, two runs (AMD EPYC, 2 cores; one thread's time over two
+#: threads', per-round medians): 2D dam break, 1,179 particles 0.89 / 1.12, 1,530 1.08 /
+#: 1.21, 2,148 1.09 / 1.52, 3,798 1.32 / 1.25; 3D, 3,394 particles 1.16 / 1.37, 11,052 1.40 /
+#: 1.47. It was 20,000 before the step's passes were fused and made parallel (the README's
+#: speed section), which left every scene below that, the default one included, on one core.
+SERIAL_BELOW = 1_500
+
+
+def default_threads(n: int) -> int:
+    """Numba threads a solver of ``n`` particles takes when its config names none: 1 below
+    ``SERIAL_BELOW``, else all (``numba.config.NUMBA_NUM_THREADS``, which follows the
+    CPUs, or the environment's NUMBA_NUM_THREADS)."""
+    return numba.config.NUMBA_NUM_THREADS if n >= SERIAL_BELOW else 1
+
 
 class SimulationUnstable(RuntimeError):
     """A guard stopped the run. Attributes name what, where and when, and what to try.
@@ -73,8 +89,8 @@ class FluidConfig:
         symmetry: symmetry planes.
         wall_velocity: v(t) -> (dim,) m/s of the moving-wall particles (kind 2).
         reach: neighbour cells per support radius (1 or 2).
-        threads: Numba threads for the kernels (None: all for >= 20,000 particles, else 1;
-            tiny problems lose more to thread synchronisation than they gain).
+        threads: Numba threads for the kernels (None: :func:`default_threads`, all of them
+            from ``SERIAL_BELOW`` particles on, else 1).
         wall_tension: False floors the wall particles' pressure at 0 (a dynamic boundary
             particle then pushes but never pulls: water leaves a floor that a body sweeps
             it off, as the tension-free wall of DualSPHysics' dynamic boundaries, which
@@ -235,7 +251,7 @@ class FluidSolver:
         if config.threads is not None:
             self._threads = max(1, min(int(config.threads), numba.config.NUMBA_NUM_THREADS))
         else:
-            self._threads = numba.config.NUMBA_NUM_THREADS if state.n >= 20_000 else 1
+            self._threads = default_threads(state.n)
         numba.set_num_threads(self._threads)
         self.update_eos()
         # reference sound speed sqrt(dP/drho) at rho0 and the fluid's initial energy: with the

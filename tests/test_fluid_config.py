@@ -85,3 +85,16 @@ def test_derived_lengths(kernel, kappa):
     assert cfg.support == pytest.approx(kappa * 0.026)
     assert list(cfg.gvec) == [0.0, -9.81, 0.0]
     assert math.isclose(make().gvec[2], -9.81)
+
+
+def test_default_threads_one_below_the_threshold_all_from_it():
+    # small fluids run one Numba thread (threads' synchronisation costs more than a second
+    # core gives), from SERIAL_BELOW particles on all of them (benchmarks/bench_threads.py)
+    import numba
+
+    from fluid_sph.solver import SERIAL_BELOW, default_threads
+
+    assert 1_000 <= SERIAL_BELOW <= 5_000  # the measured crossover, not the old 20,000
+    assert default_threads(SERIAL_BELOW - 1) == 1
+    assert default_threads(SERIAL_BELOW) == numba.config.NUMBA_NUM_THREADS
+    assert default_threads(10**6) == numba.config.NUMBA_NUM_THREADS
