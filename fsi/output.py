@@ -88,6 +88,8 @@ def _atomic_write_text(path: pathlib.Path, text: str, fsync: bool = False) -> No
 
 def _format_number(v: Any, float_format: str | None) -> str:
     """One CSV cell: ints as ints, floats repr-exact (or ``float_format % v``)."""
+    if type(v) is float:  # the recorder's rows: the same cell as below, without the checks
+        return repr(v) if float_format is None or not math.isfinite(v) else float_format % v
     if isinstance(v, (bool, np.bool_)):
         return "1" if v else "0"
     if isinstance(v, (int, np.integer)):

@@ -120,10 +120,12 @@ def request_stop(signum=None, frame=None) -> None:
     _STOP["requested"] = True
 
 
-def _stop_requested() -> bool:
-    """The stop flag, agreed by every rank (a signal may reach one rank a step early)."""
+def _stop_requested(size: int | None = None) -> bool:
+    """The stop flag, agreed by every rank (a signal may reach one rank a step early).
+    size: the number of ranks, if the caller knows it (finding it out costs more than the
+    rest of a small scene's step's bookkeeping)."""
     flag = _STOP["requested"]
-    if _size() > 1:
+    if (_size() if size is None else size) > 1:
         from mpi4py import MPI
 
         flag = bool(MPI.COMM_WORLD.allreduce(int(flag), op=MPI.MAX))
@@ -202,6 +204,7 @@ class _Recorder:
     ):
         self.scene = scene
         self.root = _rank() == 0 and out_dir is not None
+        self.ranks = _size()
         self.out_dir = out_dir
         self.columns = ["t", "step"] + [c for g in scene.gauges for c in g.columns]
         self.rows: list[list[float]] = []
@@ -291,7 +294,9 @@ class _Recorder:
 
     def sample(self, probe: Probe, force: bool = False) -> None:
         if probe.fluid is not None and probe.fluid is self.scene.fluid:
-            probe = dataclasses.replace(probe, fluid=self.fluid_view)
+            view = self.fluid_view
+            if view is not probe.fluid:  # a divided fluid: the gauges see every rank's
+                probe = dataclasses.replace(probe, fluid=view)
         if self.mark_first_step and probe.step > 0:
             self.mark_first_step = False
             mark("first-step")
@@ -322,7 +327,7 @@ class _Recorder:
         self.timings["snapshots"] += t3 - t2
         self.progress.update(probe.t, probe.step)
         # between steps, with this step's row written: a checkpoint, a stop
-        stop = _stop_requested()
+        stop = _stop_requested(self.ranks)
         pause = self.stop_at is not None and probe.t >= self.stop_at - 1e-12
         due = probe.step > 0 and probe.t >= self.next_checkpoint - 1e-12
         if due or stop or pause:

@@ -98,7 +98,7 @@ def build(values: dict) -> Scene:
     def front(pr):
         s, _, largest = common.partial(pr.fluid)  # this rank's particles, max over ranks
         sel = (s.kind == 0) & (s.x[:, -1] < band)
-        x = largest(float(s.x[sel, 0].max()) if sel.any() else -math.inf)
+        x = largest(float(np.max(s.x[:, 0], where=sel, initial=-math.inf)))
         return [x if x > -math.inf else math.nan]
 
     e_start = {}
