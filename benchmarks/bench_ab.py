@@ -82,11 +82,6 @@ def main(argv=None) -> None:
     from fluid_sph.eos import pressure_and_sound_speed
 
     other = load_other(pathlib.Path(a.against))
-    if inspect.signature(other.compute_rates) != inspect.signature(this.compute_rates):
-        raise SystemExit(
-            "--against: its rates.compute_rates takes other arguments than this tree's; "
-            "this script compares two versions of the same entry point"
-        )
     threads = a.threads or numba.config.NUMBA_NUM_THREADS
     numba.set_num_threads(threads)
     n = a.n if a.dim == 3 else a.n2d
@@ -97,6 +92,14 @@ def main(argv=None) -> None:
         "this": (this.compute_rates, args[:-1] + (this.PackBuffers(),)),
         "other": (other.compute_rates, args[:-1] + (other.PackBuffers(),)),
     }
+    # the arguments passed (up to the pack buffers) must mean the same in both trees; a
+    # later tree may add optional ones after them
+    names = [list(inspect.signature(fn).parameters)[: len(fa)] for fn, fa in calls.values()]
+    if names[0] != names[1]:
+        raise SystemExit(
+            "--against: its rates.compute_rates takes other arguments than this tree's; "
+            "this script compares two versions of the same entry point"
+        )
     results = {}
     for name, (fn, fargs) in calls.items():  # compile or load, and keep each one's rates
         fn(*fargs)

@@ -36,10 +36,22 @@ def make_grid(x: np.ndarray, support: float, reach: int = 2, max_cells_per_parti
     The cell side grows if the bounding box would need more than
     ``max_cells_per_particle * N`` cells (sparse splashes), keeping memory O(N).
     """
-    dim = x.shape[1]
     lo, hi = bounds(x)
+    return grid_for_box(lo, hi, x.shape[0], support, reach, max_cells_per_particle)
+
+
+def grid_for_box(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    n: int,
+    support: float,
+    reach: int = 2,
+    max_cells_per_particle: int = 8,
+) -> CellGrid:
+    """The grid of :func:`make_grid` for n positions whose bounding box is [lo, hi] (dim,), m
+    (positions held in more than one array)."""
+    dim = lo.shape[0]
     cell = support / reach
-    n = x.shape[0]
     while True:
         counts = np.ones(3, dtype=np.int64)
         counts[:dim] = np.floor((hi - lo) / cell).astype(np.int64) + 1

@@ -81,6 +81,7 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
     par = eos.EOSParams().array()  # the EOS parameter array
     v3 = np.zeros(3)  # grid origin, gravity vector
     counts = np.ones(3, dtype=np.int64)
+    pack_src = (x, x, f, f, f, f, kind)  # the particles, and the halo (a second source)
     buf = rates.PackBuffers()
     X, Y, Z, FL, R, A, active = buf.views(n)
     pc = rates._pair_constants(dim, 0.01, 1.0, 1e-3, 0.02, 0.1, v3, 1000.0, 20.0)
@@ -118,7 +119,7 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
         _entry(
             "fluid_sph.rates._pack",
             rates._pack,
-            _types(x, x, f, f, f, f, kind, idx, idx, 1, X, Y, Z, FL, R, A, active),
+            _types(*pack_src, *pack_src, idx, idx, 1, X, Y, Z, FL, R, A, active),
             1.0,
         ),  # fmt: skip
         _entry(

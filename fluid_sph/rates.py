@@ -330,8 +330,35 @@ def _scatter(A, buf, m, T, mi, w):
             A[j, f] += w[f] * T[f, k]
 
 
+@njit(cache=True, error_model="numpy")
+def _put_motion(x, v, k, dim, i, X, Y, Z, R):
+    """Entry i's position and velocity from row k of x, v (_pack)."""
+    b = _NR * i
+    X[i] = x[k, 0]
+    Y[i] = x[k, 1]
+    Z[i] = x[k, 2] if dim == 3 else 0.0
+    for d in range(3):
+        R[b + _X + d] = x[k, d] if d < dim else 0.0
+        R[b + _VX + d] = v[k, d] if d < dim else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _put_values(m, rho, p, c, kind, k, i, FL, R):
+    """Entry i's m, rho, P/rho^2, c and fluid flag from element k of the arrays (_pack)."""
+    b = _NR * i
+    fl = kind[k] == FLUID
+    FL[i] = fl
+    r = rho[k]
+    R[b + _M] = m[k]
+    R[b + _RHO] = r
+    R[b + _PR2] = p[k] / (r * r)
+    R[b + _C] = c[k]
+    R[b + _IRS] = 1.0 / r if fl else -1.0 / r
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
-def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active):
+def _pack(x, v, m, rho, p, c, kind, xh, vh, mh, rhoh, ph, ch, kindh, pos_src, val_src, n_own,
+          X, Y, Z, FL, R, A, active):  # fmt: skip
     """Packed copies for the loops, gathered from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
     R: _NR (N + 1) + 4; A: (N, _NA); active: N + 4, with N = len(pos_src)): entry i of the packed
     (cell-ordered) arrays is position x[pos_src[i]], velocity v[pos_src[i]] and the values
@@ -341,9 +368,16 @@ def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, 
     rates are written). X, Y, Z: positions for the search, padded for its blocks of 4; FL:
     fluid flags; R: the records for the pair terms, then a dummy record N that pads the 3D
     pair loop's blocks of 4 (_pair_terms: at 1e10 m, massless, so its pair terms are 0 and
-    finite), then padding for simd's gather4; A: zeroed per-particle sums."""
+    finite), then padding for simd's gather4; A: zeroed per-particle sums.
+
+    xh, vh, mh, rhoh, ph, ch, kindh: a second source, read-only entries (another rank's halo)
+    that follow the first without being copied onto it: index pos_src[i] >= len(x) is row
+    pos_src[i] - len(x) of xh, vh, and val_src[i] >= len(m) element val_src[i] - len(m) of
+    the others (empty arrays: none)."""
     n = pos_src.shape[0]
     dim = x.shape[1]
+    nx = x.shape[0]
+    nv = m.shape[0]
     for k in range(n, n + 4):
         X[k] = 0.0
         Y[k] = 0.0
@@ -357,24 +391,17 @@ def _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, 
     R[_NR * n + _RHO] = 1.0
     R[_NR * n + _IRS] = 1.0
     for i in prange(n):
-        b = _NR * i
         ip = pos_src[i]
         iv = val_src[i]
         active[i] = ip < n_own
-        X[i] = x[ip, 0]
-        Y[i] = x[ip, 1]
-        Z[i] = x[ip, 2] if dim == 3 else 0.0
-        fl = kind[iv] == FLUID
-        FL[i] = fl
-        for d in range(3):
-            R[b + _X + d] = x[ip, d] if d < dim else 0.0
-            R[b + _VX + d] = v[ip, d] if d < dim else 0.0
-        r = rho[iv]
-        R[b + _M] = m[iv]
-        R[b + _RHO] = r
-        R[b + _PR2] = p[iv] / (r * r)
-        R[b + _C] = c[iv]
-        R[b + _IRS] = 1.0 / r if fl else -1.0 / r
+        if ip < nx:
+            _put_motion(x, v, ip, dim, i, X, Y, Z, R)
+        else:
+            _put_motion(xh, vh, ip - nx, dim, i, X, Y, Z, R)
+        if iv < nv:
+            _put_values(m, rho, p, c, kind, iv, i, FL, R)
+        else:
+            _put_values(mh, rhoh, ph, ch, kindh, iv - nv, i, FL, R)
         for k in range(_NA):
             A[i, k] = 0.0
 
@@ -822,10 +849,16 @@ def _finish(A, FL, active, pos_src, R, gx, gy, gz, acc, drho, de):
     return cmax, amax
 
 
+def _no_halo(dim: int) -> tuple:
+    """The empty second source of _pack: (x, v, m, rho, p, c, kind) with no rows."""
+    e = np.empty(0)
+    return (np.empty((0, dim)), np.empty((0, dim)), e, e, e, e, np.empty(0, dtype=np.int8))
+
+
 def compute_rates(
     x, v, m, rho, p, c, kind, pos_src, val_src, n_own, cell_start, origin, cell, counts,
     reach, kernel, h, support, wfac, mu, alpha, delta, gvec, rho0, c0, acc, drho, de,
-    buffers: PackBuffers | None = None,
+    buffers: PackBuffers | None = None, halo: tuple | None = None,
 ):  # fmt: skip
     """Rates of the particles, gathered into cell order through an index, written back at
     the particles' own indices (no sorted copies between the cell list and the loops).
@@ -848,6 +881,11 @@ def compute_rates(
         acc: (n_own, dim) out, m/s^2; drho: (n_own,) out, kg/m^3/s; de: (n_own,) out, J/kg/s,
             at the entries' own indices (pos_src).
         buffers: a PackBuffers kept by the caller between calls (None: allocate).
+        halo: None, or (x, v, m, rho, p, c, kind) of entries that follow those of x, v
+            (positions: index pos_src >= len(x)) and of m ... kind (values: val_src >=
+            len(m)), read in place: another rank's halo, which the caller then need not
+            copy onto its own arrays. Their rates are not written (their position indices
+            are >= n_own).
 
     Returns:
         (cmax, amax): max (c + |v|) in m/s and max |a| in m/s^2 over the written fluid
@@ -861,7 +899,9 @@ def compute_rates(
     pc = _pair_constants(dim, h, wfac, mu, alpha, delta, gvec, rho0, c0)
     buffers = PackBuffers() if buffers is None else buffers
     X, Y, Z, FL, R, A, active = buffers.views(pos_src.shape[0])
-    _pack(x, v, m, rho, p, c, kind, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active)
+    if halo is None:
+        halo = _no_halo(x.shape[1])
+    _pack(x, v, m, rho, p, c, kind, *halo, pos_src, val_src, n_own, X, Y, Z, FL, R, A, active)
     _sums(X, Y, Z, FL, R, A, active, dim, cell_start, (origin, cell, counts, reach), kernel,
           support, pc)  # fmt: skip
     return _finish(A, FL, active, pos_src, R, pc[5], pc[6], pc[7], acc, drho, de)

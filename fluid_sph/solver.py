@@ -340,14 +340,21 @@ class FluidSolver:
             # (the local particles and their surface images: another rank's particles near
             # the surface need them too)
             halo = self._halo_provider(xl, vl, rho_t, p_t, c_t, m_t, kind_t)
-            if halo is not None and halo.n > 0:
-                xl = np.concatenate([xl, halo.x])
-                vl = np.concatenate([vl, halo.v])
-                m_t = np.concatenate([m_t, halo.m])
-                rho_t = np.concatenate([rho_t, halo.rho])
-                p_t = np.concatenate([p_t, halo.p])
-                c_t = np.concatenate([c_t, halo.c])
-                kind_t = np.concatenate([kind_t, halo.kind])
+            if halo is not None and halo.n == 0:
+                halo = None
+        # the halo as a second source of the rates' packing, read in place (copying the
+        # local arrays onto it cost +1.4 ms a step of 61 on the heavier rank of a 3D dam
+        # break, ``bench_mpi.py --alone --profile``); copied on where symmetry images or the
+        # extrapolated wall pressure need every particle in one array
+        halo_apart = halo is not None and not cfg.symmetry and cfg.wall_pressure != "extrapolated"
+        if halo is not None and not halo_apart:
+            xl = np.concatenate([xl, halo.x])
+            vl = np.concatenate([vl, halo.v])
+            m_t = np.concatenate([m_t, halo.m])
+            rho_t = np.concatenate([rho_t, halo.rho])
+            p_t = np.concatenate([p_t, halo.p])
+            c_t = np.concatenate([c_t, halo.c])
+            kind_t = np.concatenate([kind_t, halo.kind])
         if cfg.symmetry:
             src, xg, vg = boundaries.mirror_ghosts(xl, vl, cfg.symmetry, cfg.support)
         else:
@@ -358,9 +365,27 @@ class FluidSolver:
             idx = np.concatenate([np.arange(xl.shape[0]), src])
         else:
             x, v, idx = xl, vl, None
-        grid = neighbours.make_grid(x, cfg.support, cfg.reach)
-        keys = np.empty(x.shape[0], dtype=np.int64)
-        neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
+        if halo_apart:
+            hx = np.ascontiguousarray(halo.x)
+            lo, hi = neighbours.bounds(x)
+            hlo, hhi = neighbours.bounds(hx)
+            n_all = x.shape[0] + hx.shape[0]
+            grid = neighbours.grid_for_box(
+                np.minimum(lo, hlo), np.maximum(hi, hhi), n_all, cfg.support, cfg.reach
+            )
+            keys = np.empty(n_all, dtype=np.int64)
+            neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys[: x.shape[0]])
+            neighbours.cell_index(hx, grid.origin, grid.cell, grid.counts, keys[x.shape[0] :])
+            halo_src = (
+                hx, np.ascontiguousarray(halo.v), np.ascontiguousarray(halo.m),
+                np.ascontiguousarray(halo.rho), np.ascontiguousarray(halo.p),
+                np.ascontiguousarray(halo.c), np.ascontiguousarray(halo.kind, dtype=np.int8),
+            )  # fmt: skip
+        else:
+            grid = neighbours.make_grid(x, cfg.support, cfg.reach)
+            keys = np.empty(x.shape[0], dtype=np.int64)
+            neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
+            halo_src = None
         order, start = neighbours.counting_sort(keys, grid.n_cells)
         val_src = order if idx is None else neighbours.take(idx, order)
         if cfg.wall_pressure == "extrapolated":
@@ -389,7 +414,7 @@ class FluidSolver:
             x, v, m_t, rho_t, p_t, c_t, kind_t, order, val_src, n_own, start, grid.origin,
             grid.cell, grid.counts, grid.reach, self._kernel, cfg.h, cfg.support, self._wfac,
             cfg.viscosity, cfg.alpha, cfg.delta, cfg.gvec, cfg.eos.rho0, self.c_ref,
-            acc, drho, de, self._pack,
+            acc, drho, de, self._pack, halo_src,
         )  # fmt: skip
         if ghosts is not None:
             s.acc[:] = acc[:n]

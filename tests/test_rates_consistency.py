@@ -334,8 +334,8 @@ def test_the_dummy_record_that_pads_the_3d_pair_blocks_adds_exactly_nothing(kern
     X, Y, Z, FL, R, A, active = buffers.views(n)
     idx = np.arange(n)
     rates._pack(
-        s["x"], s["v"], s["m"], s["rho"], s["p"], s["c"], s["kind"], idx, idx, n, X, Y, Z, FL,
-        R, A, active,
+        s["x"], s["v"], s["m"], s["rho"], s["p"], s["c"], s["kind"], *rates._no_halo(3), idx,
+        idx, n, X, Y, Z, FL, R, A, active,
     )  # fmt: skip
     dummy = R[rates._NR * n : rates._NR * (n + 1)]
     assert dummy[rates._M] == 0.0
@@ -355,6 +355,44 @@ def test_the_dummy_record_that_pads_the_3d_pair_blocks_adds_exactly_nothing(kern
         cont, fpsi, _irf, ep, tx, ty, tz = terms  # _irf: the dummy's 1/rho, not a term
         assert (cont, fpsi, ep, tx, ty, tz) == (0.0,) * 6, (i, terms)
         assert np.all(np.isfinite(terms)), (i, terms)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_halo_read_in_place_gives_the_rates_of_the_halo_copied_on(dim):
+    # another rank's halo follows the local entries: read in place from its own arrays (the
+    # solver's path without symmetry images) the rates of the local entries must be those
+    # of the arrays concatenated, bit for bit (the packed arrays are the same)
+    s = scene(dim, seed=23)
+    n = s["x"].shape[0]
+    k = (2 * n) // 3  # the first k entries are local, the rest play the halo
+    h = 1.3 * s["dp"]
+    gvec = np.array([0.0, -9.81, 0.0]) if dim == 2 else np.array([0.0, 0.0, -9.81])
+    kid = kernel_id("quartic")
+    support = SUPPORT[kid] * h
+    pars = (kid, h, support, sigma(kid, dim) / h ** (dim + 1), 0.0015, 0.02, 0.1, gvec, RHO0, C0)
+    grid, order, start, _ = neighbours.build(s["x"], support, 2)
+    fields = ("m", "rho", "p", "c", "kind")
+    out = []
+    for apart in (False, True):
+        acc = np.empty((k, dim))
+        drho = np.empty(k)
+        de = np.empty(k)
+        if apart:
+            src = (s["x"][:k], s["v"][:k], *(s[f][:k] for f in fields))
+            halo = (s["x"][k:], s["v"][k:], *(s[f][k:] for f in fields))
+            halo = tuple(np.ascontiguousarray(a) for a in halo)
+            src = tuple(np.ascontiguousarray(a) for a in src)
+        else:
+            src = (s["x"], s["v"], *(s[f] for f in fields))
+            halo = None
+        compute_rates(
+            *src, order, order, k, start, grid.origin, grid.cell, grid.counts, grid.reach,
+            *pars, acc, drho, de, None, halo,
+        )  # fmt: skip
+        out.append((acc, drho, de))
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert np.abs(out[0][0]).max() > 0.0
 
 
 @pytest.mark.parametrize("dim", [2, 3])
