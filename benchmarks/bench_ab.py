@@ -9,6 +9,10 @@ same rates (the largest deviation over the largest value, per output), and then 
 ``compute_rates`` of the two in turn for ``--rounds`` rounds, the order swapped every round,
 so that the drift falls on both alike.
 
+Both trees compile into a fresh Numba cache of this process (a temporary folder, removed at
+the end): the same way for both, and without writing the other checkout's own cache under
+the second package's name (which that checkout could not load afterwards).
+
 It prints the CPU model, each tree's median and p25 (ms), and the ratio other / this of
 the per-round times (median, and the p25-p75 range): above 1, this tree is faster.
 
@@ -22,12 +26,16 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import importlib.util
 import inspect
+import os
 import pathlib
+import shutil
 import statistics
 import sys
+import tempfile
 import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -74,6 +82,11 @@ def _quartiles(values):
 
 def main(argv=None) -> None:
     a = _parse(argv)
+    cache = tempfile.mkdtemp(prefix="bench_ab_numba_")
+    atexit.register(shutil.rmtree, cache, ignore_errors=True)
+    os.environ["NUMBA_CACHE_DIR"] = cache  # read when numba is first imported, below
+    if "numba" in sys.modules:
+        raise SystemExit("bench_ab: numba was imported before its cache folder was set")
     import bench_rates as br
     import numba
     import numpy as np

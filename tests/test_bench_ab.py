@@ -1,11 +1,10 @@
 """benchmarks/bench_ab.py: the rates of another checkout beside this tree's, in one process.
 
-A copy of this tree's ``fluid_sph`` is the other checkout: the two must give the same rates
-to rounding, and both must be timed. Not bit for bit: the copy compiles in the process, this
-tree's kernels may load from Numba's cache, and the fastmath pair loops differ between the
-two in the last bits (``fluid_sph.precompile.FROM_CACHE``; measured 2e-16 of the largest
-acceleration, 8e-13 of the largest drho/dt, whose values cancel). About 10 s: the copy's 2D
-kernels compile into its own Numba cache.
+A copy of this tree's ``fluid_sph`` is the other checkout. Both compile into the script's
+own fresh Numba cache, so the same code gives the same machine code and the same rates bit
+for bit (loaded from a cache, the fastmath pair loops may differ in the last bits from code
+compiled in the process: ``fluid_sph.precompile.FROM_CACHE``); both must be timed, and the
+copy's folder must stay without a Numba cache of the script's second package. About 20 s.
 """
 
 from __future__ import annotations
@@ -34,9 +33,8 @@ def test_a_copy_of_this_tree_gives_the_same_rates_and_both_are_timed(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     out = res.stdout
     assert "2D block, 1600 particles" in out
-    line = next(t for t in out.splitlines() if "max deviation / max value" in t)
-    devs = [float(w) for w in line.split(":")[-1].split()]
-    assert len(devs) == 3 and max(devs) <= 1e-9, line  # the rates tests' tolerance
+    assert "(acc, drho, de): 0.0e+00 0.0e+00 0.0e+00" in out, out
+    assert not list((tmp_path / "fluid_sph").rglob("*.nb[ic]"))  # no Numba index or data
     assert "this : median" in out and "other: median" in out
     assert "ratio other / this (per round): median" in out
 
