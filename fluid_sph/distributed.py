@@ -55,8 +55,13 @@ from .solver import FluidSolver, SimulationUnstable
 from .state import ParticleState
 
 #: a boundary particle's cost in the balance against a fluid particle's (measured with
-#: ``benchmarks/bench_mpi.py --boundary-weight``: see the README's distributed runs)
-BOUNDARY_WEIGHT = 0.45
+#: ``benchmarks/bench_mpi.py --boundary-weight``: see the README's distributed runs). 0.45
+#: until the 3D pair loop inlined its pair terms, which made a fluid particle's pairs
+#: cheaper relative to a wall particle's; then (AMD EPYC, the 3D dam break at dp 0.01 m,
+#: compute of rank 0 / rank 1 in ms a step): 0.45 47.0 / 43.1 and 42.0 / 37.8, 0.4 39.9 /
+#: 38.3, 0.375 (the same cut as 0.4: the histogram's bins) 42.9 / 40.2 and 44.5 / 43.1, 0.35
+#: 45.4 / 45.1 and 38.7 / 40.5, 0.3 40.4 / 41.9
+BOUNDARY_WEIGHT = 0.35
 
 __all__ = [
     "HaloBatch",
