@@ -63,7 +63,7 @@ Implementation (for speed; the physics is that of the plain gather loop in
    same multiply and add per entry as a scalar loop). The neighbours are padded to a
    multiple of 4 with a far, massless dummy record, so the vector loop leaves no pair to a
    scalar remainder, and both functions are inlined into the per-thread function
-   ``_tiles_sums`` (together 7-8 % off the 3D loop, ``benchmarks/bench_ab.py``).
+   ``_tiles_sums`` (together 7-11 % faster, ``benchmarks/bench_ab.py``).
    ``tests/test_rates_consistency.py`` checks the result against a plain all-pairs
    reference to 1e-9 relative.
 
@@ -265,12 +265,12 @@ def _pair_terms(kernel, R, buf, m, i, pc, G, T):
     time (simd.make_gather4): with contiguous operands and results LLVM vectorises the loop.
     buf is padded to a multiple of 4 with the dummy record that _pack puts after the last
     entry (far away, massless: its terms are exactly 0), and the loop runs over the padded
-    count, so no pair is left to a scalar remainder (1-2 % faster; the sums differ from the
-    unpadded loop's in the last bits only, as they are added in other vector lanes).
+    count, so no pair is left to a scalar remainder (the sums differ from the unpadded
+    loop's in the last bits only, as they are added in other vector lanes).
 
-    Inlined (at Numba's IR level) into _tiles_sums, with _scatter: as a call per particle
-    it cost 8-10 % of the 3D loop (``benchmarks/bench_ab.py``, AMD EPYC). kernel: a literal
-    there (see _pair).
+    Inlined (at Numba's IR level) into _tiles_sums, with _scatter, where both were a call
+    per particle: with the padding, the 3D loop 7-11 % faster (``benchmarks/bench_ab.py``,
+    AMD EPYC; README). kernel: a literal there (see _pair).
     """
     invh, wfac, eta2, dd, ghc, gx, gy, gz, two_mu, ah = pc
     dummy = uint64((R.shape[0] - 4) // _NR - 1)  # _pack's dummy record

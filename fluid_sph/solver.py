@@ -342,10 +342,11 @@ class FluidSolver:
             halo = self._halo_provider(xl, vl, rho_t, p_t, c_t, m_t, kind_t)
             if halo is not None and halo.n == 0:
                 halo = None
-        # the halo as a second source of the rates' packing, read in place (copying the
-        # local arrays onto it cost +1.4 ms a step of 61 on the heavier rank of a 3D dam
-        # break, ``bench_mpi.py --alone --profile``); copied on where symmetry images or the
-        # extrapolated wall pressure need every particle in one array
+        # the halo as a second source of the rates' packing, read in place: copying the
+        # local arrays onto it every step took the two ranks of a 3D dam break 3.2 ms more
+        # than the serial solver in this function, 1.3-1.6 ms now (``bench_mpi.py --alone
+        # --profile``). Copied on where symmetry images or the extrapolated wall pressure
+        # need every particle in one array.
         halo_apart = halo is not None and not cfg.symmetry and cfg.wall_pressure != "extrapolated"
         if halo is not None and not halo_apart:
             xl = np.concatenate([xl, halo.x])
