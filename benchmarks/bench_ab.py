@@ -56,6 +56,10 @@ def _parse(argv):
     a = ap.parse_args(argv)
     if a.rounds < 3:
         ap.error(f"--rounds = {a.rounds}: at least 3 are needed for a median and quartiles")
+    if a.n < 4 or a.n2d < 4:
+        ap.error(f"--n = {a.n}, --n2d = {a.n2d}: a block edge must be at least 4 particles")
+    if a.threads is not None and a.threads < 1:
+        ap.error(f"--threads = {a.threads} is outside the allowed range [1, the CPUs]")
     return a
 
 
@@ -96,6 +100,11 @@ def main(argv=None) -> None:
 
     other = load_other(pathlib.Path(a.against))
     threads = a.threads or numba.config.NUMBA_NUM_THREADS
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        raise SystemExit(
+            f"--threads = {threads} is outside the allowed range "
+            f"[1, {numba.config.NUMBA_NUM_THREADS}] (NUMBA_NUM_THREADS)"
+        )
     numba.set_num_threads(threads)
     n = a.n if a.dim == 3 else a.n2d
     state, cfg = br.make_state(n, a.dim, threads)

@@ -120,12 +120,12 @@ def request_stop(signum=None, frame=None) -> None:
     _STOP["requested"] = True
 
 
-def _stop_requested(size: int | None = None) -> bool:
+def _stop_requested(size: int) -> bool:
     """The stop flag, agreed by every rank (a signal may reach one rank a step early).
-    size: the number of ranks, if the caller knows it (finding it out costs more than the
-    rest of a small scene's step's bookkeeping)."""
+    size: the number of ranks, found once per run by the caller (``_size()`` every step cost
+    more than the rest of a small scene's step's bookkeeping)."""
     flag = _STOP["requested"]
-    if (_size() if size is None else size) > 1:
+    if size > 1:
         from mpi4py import MPI
 
         flag = bool(MPI.COMM_WORLD.allreduce(int(flag), op=MPI.MAX))

@@ -49,3 +49,9 @@ def test_bad_checkouts_are_refused_with_a_message(tmp_path):
     res = _run("--against", str(tmp_path), "--rounds", "2")
     assert res.returncode != 0
     assert "--rounds = 2" in res.stderr
+    res = _run("--against", str(tmp_path), "--n", "2")
+    assert res.returncode != 0
+    assert "--n = 2" in res.stderr
+    res = _run("--against", str(tmp_path), "--threads", "0")
+    assert res.returncode != 0
+    assert "--threads = 0 is outside the allowed range" in res.stderr
