@@ -46,9 +46,14 @@ Implementation (for speed; the physics is that of the plain gather loop in
 3. Inputs are gathered through the index and packed once into a record per particle (``_NR`` float64: position,
    velocity, m, rho, P/rho^2, c, and 1/rho, negative for walls) and into x/y/z arrays for
    the search; in 2D z = v_z = 0.
-4. The search tests 4 candidates at a time with one vector compare (``fluid_sph.simd``)
-   and appends the hits through a 16-entry table; rows whose cells all lie beyond the
-   support are skipped. The neighbour set is exactly that of the plain loop.
+4. The search reads float32 copies of the positions and tests 8 candidates at a time with
+   one vector compare (``fluid_sph.simd``), appending the hits through a 256-entry table
+   (``_scan8``); rows whose cells all lie beyond the support are skipped. Its radius has a
+   margin (``_search_s2``) that keeps every pair of the plain loop's float64 test; the few
+   pairs it adds lie in a shell beyond the support (about 3e-5 of it thick in the 1.6 m
+   dam-break tank), where every kernel and so every pair term vanishes. The pair terms are
+   float64. Against the float64 search in blocks of 4: the 3D loop 11 % faster, the 2D one
+   6 % (``benchmarks/bench_ab.py``, AMD EPYC; README).
 5. The 3D pair terms (``_pair_terms``) first copy the neighbours' records into a contiguous
    buffer, 4 records at a time with in-register transposes (``simd.make_gather4``), then
    run one loop without branches that LLVM vectorises, compiled once per kernel (the
@@ -79,7 +84,7 @@ import numba
 import numpy as np
 from numba import literally, njit, prange, uint64
 
-from .simd import make_gather4, make_scatter_add4, mask4, store4
+from .simd import make_gather4, make_scatter_add4, mask8, store8
 
 FLUID = 0
 
@@ -100,17 +105,20 @@ _CAP0 = 600
 _NCHUNK = 256
 #: the dummy record's coordinates (m): beyond any support, and its squares stay finite
 _FAR = 1e10
-#: 'no particle to exclude' for _scan (the half-shell rows never contain i)
+#: 'no particle to exclude' for _scan8 (the 3D half-shell rows never contain i)
 _NO_SELF = np.uint64(2**64 - 1)
+#: unit roundoff of float32 (the 3D search's positions, _search_s2)
+_U32 = 2.0**-24
 
-#: compaction table for blocks of 4 candidates: _LUT[4 b + k] is the position of the k-th set
-#: bit of the 4-bit mask b (0 past the last one), _POP[b] the number of set bits
-_LUT = np.zeros(64, dtype=np.uint64)
-_POP = np.zeros(16, dtype=np.uint64)
-for _b in range(16):
-    _bits = [k for k in range(4) if _b >> k & 1]
-    _POP[_b] = len(_bits)
-    _LUT[4 * _b : 4 * _b + len(_bits)] = _bits
+#: compaction table for blocks of 8 candidates (_scan8): _LUT8[8 b + k] (uint8) is the
+#: position of the k-th set bit of the 8-bit mask b (0 past the last one), _POP8[b] the
+#: number of set bits
+_LUT8 = np.zeros(256 * 8, dtype=np.uint8)
+_POP8 = np.zeros(256, dtype=np.uint64)
+for _b in range(256):
+    _bits = [k for k in range(8) if _b >> k & 1]
+    _POP8[_b] = len(_bits)
+    _LUT8[8 * _b : 8 * _b + len(_bits)] = _bits
 
 
 @njit(cache=True, error_model="numpy")
@@ -119,33 +127,58 @@ def _psi(rhoj, rhoi, hyd):
     return (rhoj - rhoi) + hyd
 
 
-@njit(cache=True, error_model="numpy")
-def _scan(X, Y, Z, FL, wall, ACT, passive, lo, hi, ui, xi, yi, zi, s2, buf, m):
-    """Append the j in [lo, hi), j != ui, with |x_i - x_j|^2 < s2 (fluid j only if
-    ``wall``; active j only if ``passive``, i.e. i is a halo or image entry whose rates are
-    not written) to buf[m:]; returns the new count.
+@njit(cache=True)
+def _search_s2(origin, cell, counts, s2):
+    """The squared search radius (float32) of _scan8 for the grid (origin (3,) m, cell m,
+    counts (3,)) of a search with squared radius s2 (m^2): s2 (1 + delta), so that every
+    pair with |x_i - x_j|^2 < s2 in float64 also passes the float32 test.
 
-    Blocks of 4 candidates give a 4-bit mask (simd.mask4) whose set bits are appended
-    through _LUT/_POP (simd.store4). Reads up to 3 entries past hi (the arrays are padded)
-    and writes up to 3 past the new count (buf has room).
+    The bound: the positions lie in the grid's box, |x| <= L; each float32 coordinate is
+    within u L of its float64 value (u = 2^-24), so a difference is within E = 2 u L before
+    its own rounding, and for r < s = sqrt(s2) the float32 r^2 (one subtraction, three
+    squares, two additions, each within a factor 1 + u) stays below
+    s^2 (1 + 2 sqrt(3) E/s + 3 (E/s)^2) (1 + u)^6. delta is twice that with e = 2 u (L/s + 1)
+    >= E/s, plus 16 u for the roundings (and that of s2 to float32): for the 1.6 m
+    dam-break tank at s = 0.024 m, delta = 5.7e-5."""
+    big = 0.0
+    for d in range(3):
+        big = max(big, abs(origin[d]), abs(origin[d] + counts[d] * cell))
+    e = 2.0 * _U32 * (big / math.sqrt(s2) + 1.0)
+    delta = 2.0 * (2.0 * math.sqrt(3.0) * e + 3.0 * e * e + 8.0 * _U32)
+    return np.float32(s2 * (1.0 + delta))
+
+
+@njit(cache=True, error_model="numpy")
+def _scan8(X, Y, Z, FL, wall, ACT, passive, lo, hi, ui, xi, yi, zi, s2, buf, m):
+    """Append the j in [lo, hi), j != ui, with |x_i - x_j|^2 < s2 in float32 (X, Y, Z, xi,
+    yi, zi and s2 float32, s2 from _search_s2) to buf[m:] (fluid j only if ``wall``; active
+    j only if ``passive``, i.e. i is a halo or image entry whose rates are not written);
+    returns the new count. ui = _NO_SELF: no entry to exclude (the 3D half-shell rows never
+    contain i; the test is then compiled out, where it cost 4.6 % of the 3D loop).
+
+    Blocks of 8 candidates give an 8-bit mask (simd.mask8) whose set bits are appended in
+    one 8-lane store (simd.store8, through _LUT8/_POP8). Reads up to 7 entries past hi (the
+    arrays are padded) and writes up to 7 past the new count (buf has room). Blocks of 16
+    (two compares, two stores) were slower: 0.77 of this in one A/B.
     """
-    for b in range((hi - lo + uint64(3)) // uint64(4)):
-        j0 = lo + uint64(4) * b
-        msk = mask4(X, Y, Z, j0, xi, yi, zi, s2)
-        if wall:  # a wall particle skips wall-wall pairs
-            for k in range(4):
+    for b in range((hi - lo + uint64(7)) // uint64(8)):
+        j0 = lo + uint64(8) * b
+        msk = mask8(X, Y, Z, j0, xi, yi, zi, s2)
+        if wall:
+            for k in range(8):
                 msk &= ~(uint64(not FL[j0 + uint64(k)]) << uint64(k))
-        if passive:  # a pair of two unwritten entries changes no written rate
-            for k in range(4):
+        if passive:
+            for k in range(8):
                 msk &= ~(uint64(not ACT[j0 + uint64(k)]) << uint64(k))
         rem = hi - j0
-        if rem < uint64(4):
+        if rem < uint64(8):
             msk &= (uint64(1) << rem) - uint64(1)
-        d = ui - j0  # wraps (huge) for ui < j0
-        if d < uint64(4):
-            msk &= ~(uint64(1) << d)
-        store4(buf, m, _LUT, msk * uint64(4), j0)
-        m += _POP[msk]
+        if ui != _NO_SELF:
+            d = ui - j0  # wraps (huge) for ui < j0
+            if d < uint64(8):
+                msk &= ~(uint64(1) << d)
+        store8(buf, m, _LUT8, msk * uint64(8), j0)
+        m += _POP8[msk]
     return m
 
 
@@ -359,13 +392,14 @@ def _put_values(m, rho, p, c, kind, k, i, FL, R):
 @njit(cache=True, parallel=True, error_model="numpy")
 def _pack(x, v, m, rho, p, c, kind, xh, vh, mh, rhoh, ph, ch, kindh, pos_src, val_src, n_own,
           X, Y, Z, FL, R, A, active):  # fmt: skip
-    """Packed copies for the loops, gathered from unsorted arrays into the given arrays (X, Y, Z, FL: N + 4;
-    R: _NR (N + 1) + 4; A: (N, _NA); active: N + 4, with N = len(pos_src)): entry i of the packed
+    """Packed copies for the loops, gathered from unsorted arrays into the given arrays (X, Y, Z, FL: N + 8;
+    R: _NR (N + 1) + 4; A: (N, _NA); active: N + 8, with N = len(pos_src)): entry i of the packed
     (cell-ordered) arrays is position x[pos_src[i]], velocity v[pos_src[i]] and the values
     m, rho, P/rho^2 (formed here from p and rho), c, kind of particle val_src[i] (pos_src =
     val_src without symmetry images; an image takes its position from the extended x and its
     values from the particle it copies); active[i] = pos_src[i] < n_own (the entries whose
-    rates are written). X, Y, Z: positions for the search, padded for its blocks of 4; FL:
+    rates are written). X, Y, Z: float32 positions for the search (_scan8), padded for
+    its blocks of 8; FL:
     fluid flags; R: the records for the pair terms, then a dummy record N that pads the 3D
     pair loop's blocks of 4 (_pair_terms: at 1e10 m, massless, so its pair terms are 0 and
     finite), then padding for simd's gather4; A: zeroed per-particle sums.
@@ -378,7 +412,7 @@ def _pack(x, v, m, rho, p, c, kind, xh, vh, mh, rhoh, ph, ch, kindh, pos_src, va
     dim = x.shape[1]
     nx = x.shape[0]
     nv = m.shape[0]
-    for k in range(n, n + 4):
+    for k in range(n, n + 8):
         X[k] = 0.0
         Y[k] = 0.0
         Z[k] = 0.0
@@ -418,20 +452,20 @@ class PackBuffers:
         self.capacity = 0
 
     def views(self, n: int):
-        """(X, Y, Z, FL, R, A, active) views for n entries."""
+        """(X, Y, Z, FL, R, A, active) views for n entries; X, Y, Z float32 (_scan8)."""
         if n > self.capacity:
             cap = int(1.1 * n) + 16
-            self._x = np.empty(cap + 4)
-            self._y = np.empty(cap + 4)
-            self._z = np.empty(cap + 4)
-            self._fl = np.empty(cap + 4, dtype=np.bool_)
+            self._x = np.empty(cap + 8, dtype=np.float32)
+            self._y = np.empty(cap + 8, dtype=np.float32)
+            self._z = np.empty(cap + 8, dtype=np.float32)
+            self._fl = np.empty(cap + 8, dtype=np.bool_)
             self._r = np.empty(_NR * (cap + 1) + 4)
             self._a = np.empty((cap, _NA))
-            self._act = np.empty(cap + 4, dtype=np.bool_)
+            self._act = np.empty(cap + 8, dtype=np.bool_)
             self.capacity = cap
         return (
-            self._x[: n + 4], self._y[: n + 4], self._z[: n + 4], self._fl[: n + 4],
-            self._r[: _NR * (n + 1) + 4], self._a[:n], self._act[: n + 4],
+            self._x[: n + 8], self._y[: n + 8], self._z[: n + 8], self._fl[: n + 8],
+            self._r[: _NR * (n + 1) + 4], self._a[:n], self._act[: n + 8],
         )  # fmt: skip
 
 
@@ -515,16 +549,18 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
     13-15 % faster so, README). kernel: a literal (see _pair).
 
     Compiled with the pair loop's fastmath flags, which _pair_terms, inlined here, needs
-    for its vector sums. They leave the search exact: the distance test is simd.mask4's
-    own IR (no flags), _scan and _gap are functions of their own (LLVM keeps their flags
-    when it inlines them), and what is left here (cell coordinates, one row test against
-    s2 of gaps already shortened by eps) can change by an ulp at most, far below eps."""
+    for its vector sums. They leave the search as stated (every float64 neighbour, see
+    _search_s2): the distance test is simd.mask8's own IR (no flags), _scan8, _search_s2
+    and _gap are functions of their own (LLVM keeps their flags when it inlines them), and
+    what is left here (cell coordinates, one row test against s2 of gaps already shortened
+    by eps) can change by an ulp at most, far below eps."""
     literally(kernel)
     inv = 1.0 / cell
     eps = 1e-7 * cell
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
     n_rows = (2 * reach + 1) * (2 * reach + 1)
+    s2f = _search_s2(origin, cell, counts, s2)  # the float32 search's radius
     for t in range(t0, t1):
         # the tile's rows written out, not through _tile: with the call here the
         # loop ran about 10 % slower on one thread (3 A/B pairs, dam-break column A2)
@@ -542,7 +578,7 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
             yb = min(ya + reach, ny)
         # per-tile buffers, as small as they start (as before the split by load)
         cap = _CAP0
-        buf = np.empty(cap + 8, dtype=np.uint64)  # neighbour indices of one particle
+        buf = np.empty(cap + 12, dtype=np.uint64)  # neighbour indices of one particle
         G = np.empty((_NR, cap))
         T = np.empty((_NA, cap))
         w = np.empty(_NA)  # scratch for the j-side weights of _scatter
@@ -552,9 +588,9 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
             for yr in range(ya, yb):
                 row = nx * (yr + ny * zr)
                 for i in range(cell_start[row], cell_start[row + nx]):
-                    xi = X[i]
-                    yi = Y[i]
-                    zi = Z[i]
+                    xi = R[_NR * i]  # float64, from the record (X, Y, Z are float32)
+                    yi = R[_NR * i + 1]
+                    zi = R[_NR * i + 2]
                     fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
                     x0 = max(cx - reach, 0)
                     x1 = min(cx + reach, nx - 1)
@@ -586,16 +622,19 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
                                 total += hi - lo
                     if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
                         cap = 2 * total + 75
-                        buf = np.empty(cap + 8, dtype=np.uint64)
+                        buf = np.empty(cap + 12, dtype=np.uint64)
                         G = np.empty((_NR, cap))
                         T = np.empty((_NA, cap))
                     wall_i = not FL[i]
                     passive = not active[i]
                     m = uint64(0)
+                    xf = np.float32(xi)  # as _pack rounds X, Y, Z
+                    yf = np.float32(yi)
+                    zf = np.float32(zi)
                     for r in range(nr):
-                        m = _scan(
+                        m = _scan8(
                         X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
-                        _NO_SELF, xi, yi, zi, s2, buf, m,
+                        _NO_SELF, xf, yf, zf, s2f, buf, m,
                     )  # fmt: skip
                     # the kernel id a constant: one compiled loop per kernel (_pair)
                     ax, ay, az, dr, den = _pair_terms(kernel, R, buf, m, i, pc, G, T)
@@ -694,18 +733,22 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
     eps = 1e-7 * cell
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
+    s2f = _search_s2(origin, cell, counts, s2)
     for c in prange(_NCHUNK):
         buf = np.empty(n + 8, dtype=np.uint64)  # neighbour indices of one particle
         for i in range((n * c) // _NCHUNK, (n * (c + 1)) // _NCHUNK):
             if not active[i]:
                 continue
-            xi = X[i]
-            yi = Y[i]
-            zi = Z[i]
+            xi = R[_NR * i]
+            yi = R[_NR * i + 1]
+            zi = R[_NR * i + 2]
             fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
             x0 = max(cx - reach, 0)
             x1 = min(cx + reach, nx - 1)
             wall_i = not FL[i]
+            xf = np.float32(xi)
+            yf = np.float32(yi)
+            zf = np.float32(zi)
             m = uint64(0)
             for dz in range(-nz_reach, nz_reach + 1):
                 z = cz + dz
@@ -722,8 +765,8 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
                     base = nx * (y + ny * z)
                     lo = uint64(cell_start[base + x0])
                     hi = uint64(cell_start[base + x1 + 1])
-                    m = _scan(
-                        X, Y, Z, FL, wall_i, active, False, lo, hi, uint64(i), xi, yi, zi, s2,
+                    m = _scan8(
+                        X, Y, Z, FL, wall_i, active, False, lo, hi, uint64(i), xf, yf, zf, s2f,
                         buf, m,
                     )  # fmt: skip
             ax, ay, az, dr, den = _pair_sums(kernel, R, buf, m, i, pc)  # a constant (_pair)

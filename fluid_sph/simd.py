@@ -1,15 +1,17 @@
-"""Two 4-wide vector operations for the neighbour search, written as LLVM IR (Numba intrinsics).
+"""Vector operations of the rates kernel, written as LLVM IR (Numba intrinsics).
 
-Numba leaves LLVM's SLP vectoriser off (numba#8852), so a block of 4 distance tests written
+Numba leaves LLVM's SLP vectoriser off (numba#8852), so a block of distance tests written
 as scalar code stays scalar. These intrinsics emit the vector code directly; LLVM lowers
-them for whatever the host has (AVX2 ``vcmppd`` + ``vmovmskpd`` and one 256-bit store on
-x86-64 with AVX2; pairs of SSE2 operations otherwise).
+them for whatever the host has (with AVX2 one 8-wide ``vcmpps`` + ``vmovmskps`` and 256-bit
+stores; narrower operations otherwise). Two for the neighbour search:
 
-* ``mask4(X, Y, Z, j0, xi, yi, zi, s2)``: bit k (k = 0..3) of the result is
-  ``(xi - X[j0+k])^2 + (yi - Y[j0+k])^2 + (zi - Z[j0+k])^2 < s2``, evaluated with the
-  same IEEE operations, in the same order and without contraction, as the scalar
-  expression, so it selects exactly the same neighbours.
-* ``store4(buf, m, lut, b4, j0)``: ``buf[m:m+4] = lut[b4:b4+4] + j0``, one vector store.
+* ``mask8(X, Y, Z, j0, xi, yi, zi, s2)`` (float32 arrays and scalars): bit k (k = 0..7) of
+  the result is ``(xi - X[j0+k])^2 + (yi - Y[j0+k])^2 + (zi - Z[j0+k])^2 < s2``, evaluated
+  in float32 with the same IEEE operations, in the same order and without contraction, as
+  the scalar float32 expression. (The float32 test keeps every float64 neighbour only
+  with the margin of ``rates._search_s2``.)
+* ``store8(buf, m, lut8, b8, j0)``: ``buf[m:m+8] = lut8[b8:b8+8] + j0``, a uint8 table
+  widened to the uint64 ``buf``, one 8-lane store.
 
 and two for moving per-particle records between the particle arrays and the contiguous
 per-pair buffers of the pair loop, 4 particles at a time, with 4 x 4 transposes in
@@ -23,9 +25,9 @@ store per cycle of the core):
   C-contiguous, T the flat (nf, cap) buffer, w (nf,)), each entry with one multiply and one
   add, as the scalar loop; the buf[k:k+4] must differ.
 
-None checks bounds: the callers pad their arrays (entries read or written up to 4 past the
-last valid one; the gather reads up to 3 float64 past a record). ``tests/test_simd.py``
-compares each with its scalar expression.
+None checks bounds: the callers pad their arrays (entries read or written up to 8 past the
+last valid one by mask8 and store8, 4 by the others; the gather reads up to 3 float64 past
+a record). ``tests/test_simd.py`` compares each with its scalar expression.
 """
 
 from __future__ import annotations
@@ -46,47 +48,52 @@ def _splat(builder, value, vty):
     return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined), zeros)
 
 
-def _load4(context, builder, arr_type, arr, index, vty):
-    """Unaligned load of arr[index:index+4] as a vector of type vty."""
+def _load_vec(context, builder, arr_type, arr, index, vty, align):
+    """Load of arr[index:index + vty.count] as a vector of type vty (alignment: the
+    element's size)."""
     data = context.make_array(arr_type)(context, builder, arr).data
     ptr = builder.bitcast(builder.gep(data, [index]), vty.as_pointer())
-    return builder.load(ptr, align=8)
+    return builder.load(ptr, align=align)
 
 
 @intrinsic
-def mask4(typingctx, X, Y, Z, j0, xi, yi, zi, s2):
-    """4-bit mask of the candidates j0..j0+3 within sqrt(s2) of (xi, yi, zi); see module."""
+def mask8(typingctx, X, Y, Z, j0, xi, yi, zi, s2):
+    """8-bit mask of the candidates j0..j0+7 (float32 arrays) within sqrt(s2) of (xi, yi,
+    zi) (float32 scalars), in float32 as (dx^2 + dy^2) + dz^2 < s2; see module."""
     sig = types.uint64(X, Y, Z, j0, xi, yi, zi, s2)
 
     def codegen(context, builder, signature, args):
         Xa, Ya, Za, j, px, py, pz, r2max = args
         at = signature.args
-        vty = ir.VectorType(ir.DoubleType(), 4)
-        dx = builder.fsub(_splat(builder, px, vty), _load4(context, builder, at[0], Xa, j, vty))
-        dy = builder.fsub(_splat(builder, py, vty), _load4(context, builder, at[1], Ya, j, vty))
-        dz = builder.fsub(_splat(builder, pz, vty), _load4(context, builder, at[2], Za, j, vty))
+        vty = ir.VectorType(ir.FloatType(), 8)
+        dx, dy, dz = (
+            builder.fsub(_splat(builder, p, vty), _load_vec(context, builder, at[k], a, j, vty, 4))
+            for k, (p, a) in enumerate(((px, Xa), (py, Ya), (pz, Za)))
+        )
         # (dx^2 + dy^2) + dz^2, as the scalar expression
         r2 = builder.fadd(
             builder.fadd(builder.fmul(dx, dx), builder.fmul(dy, dy)), builder.fmul(dz, dz)
         )
         inside = builder.fcmp_ordered("<", r2, _splat(builder, r2max, vty))
-        return builder.zext(builder.bitcast(inside, ir.IntType(4)), ir.IntType(64))
+        return builder.zext(builder.bitcast(inside, ir.IntType(8)), ir.IntType(64))
 
     return sig, codegen
 
 
 @intrinsic
-def store4(typingctx, buf, m, lut, b4, j0):
-    """buf[m:m+4] = lut[b4:b4+4] + j0 (uint64 arrays) as one vector store; see module."""
-    sig = types.void(buf, m, lut, b4, j0)
+def store8(typingctx, buf, m, lut8, b8, j0):
+    """buf[m:m+8] = lut8[b8:b8+8] (uint8, widened) + j0 (uint64 buf), one store; see module."""
+    sig = types.void(buf, m, lut8, b8, j0)
 
     def codegen(context, builder, signature, args):
         bufa, pos, luta, row, base = args
-        vty = ir.VectorType(ir.IntType(64), 4)
-        idx = _load4(context, builder, signature.args[2], luta, row, vty)
-        data = context.make_array(signature.args[0])(context, builder, bufa).data
-        dst = builder.bitcast(builder.gep(data, [pos]), vty.as_pointer())
-        builder.store(builder.add(idx, _splat(builder, base, vty)), dst, align=8)
+        at = signature.args
+        i8v = ir.VectorType(ir.IntType(8), 8)
+        i64v = ir.VectorType(ir.IntType(64), 8)
+        idx = builder.zext(_load_vec(context, builder, at[2], luta, row, i8v, 1), i64v)
+        data = context.make_array(at[0])(context, builder, bufa).data
+        dst = builder.bitcast(builder.gep(data, [pos]), i64v.as_pointer())
+        builder.store(builder.add(idx, _splat(builder, base, i64v)), dst, align=8)
         return context.get_dummy_value()
 
     return sig, codegen

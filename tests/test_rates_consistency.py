@@ -321,6 +321,51 @@ def test_pack_buffers_reused_across_sizes_give_the_same_rates():
     assert buffers.capacity >= n
 
 
+def _scan_float32(x, xi, s2f):
+    """The indices that rates._scan8 keeps of the candidates x (n, 3) around xi (3,)."""
+    n = x.shape[0]
+    XYZ = [np.zeros(n + 8, dtype=np.float32) for _ in range(3)]
+    for d in range(3):
+        XYZ[d][:n] = x[:, d]  # rounded as _pack rounds them
+    ones = np.ones(n + 8, dtype=np.bool_)
+    buf = np.zeros(n + 8, dtype=np.uint64)
+    xf = [np.float32(v) for v in xi]
+    m = rates._scan8(
+        *XYZ, ones, False, ones, False, np.uint64(0), np.uint64(n), rates._NO_SELF, *xf,
+        np.float32(s2f), buf, np.uint64(0),
+    )  # fmt: skip
+    return set(buf[:m].tolist())
+
+
+def test_the_float32_search_keeps_every_float64_neighbour():
+    # the search tests float32 copies of the positions against a radius widened by
+    # _search_s2's bound. Far from the origin (|x| ~ 80 m, where float32 steps are 4-8 um)
+    # candidates within a few of those steps of the support, on both sides: every one inside
+    # by the float64 test must be kept, and any extra must lie within the margin (where the
+    # kernels vanish). Without the margin some inside ones are lost, so the test can fail.
+    rng = np.random.default_rng(11)
+    s = 0.024
+    s2 = s * s
+    xi = np.array([60.0, -45.0, 30.0])
+    dirs = rng.normal(size=(20_000, 3))
+    dirs /= np.linalg.norm(dirs, axis=1)[:, None]
+    x = xi + (s + rng.uniform(-2e-5, 2e-5, dirs.shape[0]))[:, None] * dirs
+    d = xi - x
+    r2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]  # the plain loop's float64 test
+    inside = set(np.flatnonzero(r2 < s2).tolist())
+    cell = s / 2
+    origin = xi - 1.0
+    counts = np.full(3, int(2.0 / cell), dtype=np.int64)
+    s2f = float(rates._search_s2(origin, cell, counts, s2))
+    delta = s2f / s2 - 1.0
+    assert 1e-3 < delta < 3e-3  # the bound for |x| <= 61 m at s = 0.024 m: 2.1e-3
+    kept = _scan_float32(x, xi, s2f)
+    assert inside <= kept
+    extra = np.array(sorted(kept - inside), dtype=np.int64)
+    assert extra.size > 0 and np.all(r2[extra] < s2 * (1.0 + 1.01 * delta))
+    assert inside - _scan_float32(x, xi, np.float32(s2))  # no margin: some are lost
+
+
 @pytest.mark.parametrize("kernel", ["cubic", "quartic", "wendland"])
 def test_the_dummy_record_that_pads_the_3d_pair_blocks_adds_exactly_nothing(kernel):
     # the 3D pair loop pads each particle's neighbours to a multiple of 4 with the record

@@ -4,19 +4,19 @@ import numpy as np
 import pytest
 from numba import njit, uint64
 
-from fluid_sph.rates import _LUT
-from fluid_sph.simd import make_gather4, make_scatter_add4, mask4, store4
+from fluid_sph.rates import _LUT8
+from fluid_sph.simd import make_gather4, make_scatter_add4, mask8, store8
 
 
 @njit
-def _masks(X, Y, Z, xi, yi, zi, s2):
-    n = X.shape[0] - 3
+def _masks8(X, Y, Z, xi, yi, zi, s2):
+    n = X.shape[0] - 7
     vec = np.empty(n, dtype=np.uint64)
     ref = np.empty(n, dtype=np.uint64)
     for j0 in range(n):
-        vec[j0] = mask4(X, Y, Z, uint64(j0), xi, yi, zi, s2)
+        vec[j0] = mask8(X, Y, Z, uint64(j0), xi, yi, zi, s2)
         m = uint64(0)
-        for k in range(4):
+        for k in range(8):  # float32 operands: float32 arithmetic, no contraction
             dx = xi - X[j0 + k]
             dy = yi - Y[j0 + k]
             dz = zi - Z[j0 + k]
@@ -25,37 +25,34 @@ def _masks(X, Y, Z, xi, yi, zi, s2):
     return vec, ref
 
 
-def test_mask4_matches_scalar_distance_test():
-    rng = np.random.default_rng(3)
-    X, Y, Z = (rng.uniform(-1.0, 1.0, 4003) for _ in range(3))
-    # candidates exactly on the sphere r^2 = s2 (not inside) and at the centre (inside)
-    X[10:14] = [0.5, 0.0, 0.0, 0.0]
-    Y[10:14] = [0.0, 0.5, 0.0, 0.0]
-    Z[10:14] = [0.0, 0.0, 0.5, 0.0]
-    vec, ref = _masks(X, Y, Z, 0.0, 0.0, 0.0, 0.25)
+def test_mask8_matches_scalar_float32_distance_test():
+    rng = np.random.default_rng(4)
+    X, Y, Z = (rng.uniform(-1.0, 1.0, 4007).astype(np.float32) for _ in range(3))
+    X[10:18] = [0.5, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0, 0.0]  # on the sphere, then inside
+    Y[10:18] = [0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    Z[10:18] = [0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]
+    X[17] = np.nan  # never a neighbour
+    f = np.float32
+    vec, ref = _masks8(X, Y, Z, f(0.0), f(0.0), f(0.0), f(0.25))
     np.testing.assert_array_equal(vec, ref)
-    assert vec[10] == 0b1000
-    assert 0 < np.mean([bin(int(v)).count("1") for v in vec]) < 4  # both outcomes occur
-
-
-def test_mask4_nan_position_is_never_a_neighbour():
-    X = np.array([np.nan, 0.0, 0.0, 0.0])
-    vec, ref = _masks(X, np.zeros(4), np.zeros(4), 0.0, 0.0, 0.0, 1.0)
-    assert vec[0] == ref[0] == 0b1110
+    assert vec[10] == 0b01111000
+    assert 0 < np.mean([bin(int(v)).count("1") for v in vec]) < 8  # both outcomes occur
 
 
 @njit
-def _store(buf, m, b4, j0):
-    store4(buf, uint64(m), _LUT, uint64(b4), uint64(j0))
+def _store8(buf, m, b8, j0):
+    store8(buf, uint64(m), _LUT8, uint64(b8), uint64(j0))
 
 
-def test_store4_writes_four_offset_indices():
-    for msk in range(16):
-        buf = np.full(10, 99, dtype=np.uint64)
-        _store(buf, 3, 4 * msk, 1000)
-        np.testing.assert_array_equal(buf[3:7], 1000 + _LUT[4 * msk : 4 * msk + 4])
-        assert np.all(buf[:3] == 99) and np.all(buf[7:] == 99)
-        bits = [k for k in range(4) if msk >> k & 1]
+def test_store8_writes_eight_offset_indices():
+    for msk in range(256):
+        buf = np.full(14, 99, dtype=np.uint64)
+        _store8(buf, 3, 8 * msk, 1000)
+        np.testing.assert_array_equal(
+            buf[3:11], 1000 + _LUT8[8 * msk : 8 * msk + 8].astype(np.uint64)
+        )
+        assert np.all(buf[:3] == 99) and np.all(buf[11:] == 99)
+        bits = [k for k in range(8) if msk >> k & 1]
         np.testing.assert_array_equal(
             buf[3 : 3 + len(bits)], 1000 + np.array(bits, dtype=np.uint64)
         )
