@@ -107,7 +107,7 @@ _NCHUNK = 256
 _FAR = 1e10
 #: 'no particle to exclude' for _scan8 (the 3D half-shell rows never contain i)
 _NO_SELF = np.uint64(2**64 - 1)
-#: unit roundoff of float32 (the 3D search's positions, _search_s2)
+#: unit roundoff of float32 (the search's positions, _search_s2)
 _U32 = 2.0**-24
 
 #: compaction table for blocks of 8 candidates (_scan8): _LUT8[8 b + k] (uint8) is the
@@ -154,7 +154,8 @@ def _scan8(X, Y, Z, FL, wall, ACT, passive, lo, hi, ui, xi, yi, zi, s2, buf, m):
     yi, zi and s2 float32, s2 from _search_s2) to buf[m:] (fluid j only if ``wall``; active
     j only if ``passive``, i.e. i is a halo or image entry whose rates are not written);
     returns the new count. ui = _NO_SELF: no entry to exclude (the 3D half-shell rows never
-    contain i; the test is then compiled out, where it cost 4.6 % of the 3D loop).
+    contain i). The self test sits behind that check, which LLVM takes out of the loop:
+    without it the 3D loop ran 4.6 % slower (one A/B).
 
     Blocks of 8 candidates give an 8-bit mask (simd.mask8) whose set bits are appended in
     one 8-lane store (simd.store8, through _LUT8/_POP8). Reads up to 7 entries past hi (the
@@ -164,10 +165,10 @@ def _scan8(X, Y, Z, FL, wall, ACT, passive, lo, hi, ui, xi, yi, zi, s2, buf, m):
     for b in range((hi - lo + uint64(7)) // uint64(8)):
         j0 = lo + uint64(8) * b
         msk = mask8(X, Y, Z, j0, xi, yi, zi, s2)
-        if wall:
+        if wall:  # a wall particle skips wall-wall pairs
             for k in range(8):
                 msk &= ~(uint64(not FL[j0 + uint64(k)]) << uint64(k))
-        if passive:
+        if passive:  # a pair of two unwritten entries changes no written rate
             for k in range(8):
                 msk &= ~(uint64(not ACT[j0 + uint64(k)]) << uint64(k))
         rem = hi - j0
