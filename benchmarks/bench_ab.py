@@ -16,11 +16,19 @@ the second package's name (which that checkout could not load afterwards).
 It prints the CPU model, each tree's median and p25 (ms), and the ratio other / this of
 the per-round times (median, and the p25-p75 range): above 1, this tree is faster.
 
+``--scene NAME [--set NAME=VALUE ...]`` times a scene's rates instead of the block: the
+scene is built with this tree's ``fsi`` (``fsi.api.build_scene``) and stepped
+``--warm-steps`` times, and the arguments of its solver's last ``rates.compute_rates`` call
+(walls, symmetry images and all) are what both trees then get. The block is all fluid in a
+cube; a scene's walls, images and free surface may weigh differently (README).
+
 Usage::
 
     git worktree add /tmp/old <rev>   # or git clone . /tmp/old && git -C /tmp/old checkout <rev>
     .venv/bin/python benchmarks/bench_ab.py --against /tmp/old [--dim 3] [--threads 2]
                                             [--rounds 20] [--n 54] [--n2d 400]
+    .venv/bin/python benchmarks/bench_ab.py --against /tmp/old --scene dam-break-column
+                                            --set dp=0.01 [--warm-steps 3]
 """
 
 from __future__ import annotations
@@ -53,6 +61,10 @@ def _parse(argv):
     ap.add_argument("--rounds", type=int, default=20)
     ap.add_argument("--n", type=int, default=54, help="3D block edge (particles)")
     ap.add_argument("--n2d", type=int, default=400, help="2D block edge (particles)")
+    ap.add_argument("--scene", default=None, help="time this scene's rates, not the block")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="--scene: a scene parameter (repeatable)")  # fmt: skip
+    ap.add_argument("--warm-steps", type=int, default=3, help="--scene: steps before timing")
     a = ap.parse_args(argv)
     if a.rounds < 3:
         ap.error(f"--rounds = {a.rounds}: at least 3 are needed for a median and quartiles")
@@ -60,7 +72,41 @@ def _parse(argv):
         ap.error(f"--n = {a.n}, --n2d = {a.n2d}: a block edge must be at least 4 particles")
     if a.threads is not None and a.threads < 1:
         ap.error(f"--threads = {a.threads} is outside the allowed range [1, the CPUs]")
+    if a.warm_steps < 1:
+        ap.error(f"--warm-steps = {a.warm_steps} is outside the allowed range: >= 1 step")
+    if a.set and a.scene is None:
+        ap.error("--set is a scene parameter: give --scene too")
     return a
+
+
+def scene_rates_args(name: str, sets: list[str], steps: int):
+    """(description, positional args of rates.compute_rates up to ``de``, the halo) of the
+    last of ``steps`` steps of scene ``name`` built with this tree's fsi; the arrays copied."""
+    import numpy as np
+
+    from fluid_sph import rates
+    from fsi.api import build_scene
+    from fsi.cli import _parse_sets
+
+    fluid = build_scene(name, **_parse_sets(sets), snapshot_times="none").fluid
+    seen = {}
+    compute_rates = rates.compute_rates
+
+    def keep(*args, **kwargs):  # the solver looks compute_rates up in the module
+        seen["args"] = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+        seen["halo"] = kwargs.get("halo", args[29] if len(args) > 29 else None)
+        return compute_rates(*args, **kwargs)
+
+    rates.compute_rates = keep
+    try:
+        for _ in range(steps):
+            fluid.step()
+    finally:
+        rates.compute_rates = compute_rates
+    args = seen["args"][:28]  # x ... de: the buffers and the halo are given below
+    n = args[7].shape[0]
+    desc = f"scene {name} {' '.join(sets)}: {n} entries, {fluid.n_fluid} fluid particles"
+    return desc, args, seen["halo"]
 
 
 def load_other(root: pathlib.Path):
@@ -106,17 +152,28 @@ def main(argv=None) -> None:
             f"[1, {numba.config.NUMBA_NUM_THREADS}] (NUMBA_NUM_THREADS)"
         )
     numba.set_num_threads(threads)
-    n = a.n if a.dim == 3 else a.n2d
-    state, cfg = br.make_state(n, a.dim, threads)
-    pressure_and_sound_speed(state.rho, state.e, cfg.eos.array(), state.p, state.c)
-    args, _plain, _grid, out = br.prepare(state, cfg)
-    calls = {
-        "this": (this.compute_rates, args[:-1] + (this.PackBuffers(),)),
-        "other": (other.compute_rates, args[:-1] + (other.PackBuffers(),)),
-    }
+    if a.scene is not None:
+        what, sargs, halo = scene_rates_args(a.scene, a.set, a.warm_steps)
+        numba.set_num_threads(threads)  # the solver sets its own
+        out = tuple(sargs[-3:])
+        calls = {
+            "this": (this.compute_rates, tuple(sargs) + (this.PackBuffers(), halo)),
+            "other": (other.compute_rates, tuple(sargs) + (other.PackBuffers(), halo)),
+        }
+    else:
+        n = a.n if a.dim == 3 else a.n2d
+        state, cfg = br.make_state(n, a.dim, threads)
+        pressure_and_sound_speed(state.rho, state.e, cfg.eos.array(), state.p, state.c)
+        args, _plain, _grid, out = br.prepare(state, cfg)
+        what = f"{a.dim}D block, {state.n} particles"
+        calls = {
+            "this": (this.compute_rates, args[:-1] + (this.PackBuffers(),)),
+            "other": (other.compute_rates, args[:-1] + (other.PackBuffers(),)),
+        }
     # the arguments passed (up to the pack buffers) must mean the same in both trees; a
     # later tree may add optional ones after them
     names = [list(inspect.signature(fn).parameters)[: len(fa)] for fn, fa in calls.values()]
+    names = [nm[:29] for nm in names]  # up to the buffers (the halo: an older tree may lack it)
     if names[0] != names[1]:
         raise SystemExit(
             "--against: its rates.compute_rates takes other arguments than this tree's; "
@@ -140,7 +197,7 @@ def main(argv=None) -> None:
             times[name].append(time.perf_counter() - t0)
     print(f"CPU: {br.cpu_model()}")
     print(
-        f"{a.dim}D block, {state.n} particles, {threads} thread(s), {a.rounds} rounds; this "
+        f"{what}, {threads} thread(s), {a.rounds} rounds; this "
         f"tree {ROOT}, other {pathlib.Path(a.against).resolve()}"
     )
     print(f"  max deviation / max value (acc, drho, de): {dev[0]:.1e} {dev[1]:.1e} {dev[2]:.1e}")

@@ -55,3 +55,26 @@ def test_bad_checkouts_are_refused_with_a_message(tmp_path):
     res = _run("--against", str(tmp_path), "--threads", "0")
     assert res.returncode != 0
     assert "--threads = 0 is outside the allowed range" in res.stderr
+    res = _run("--against", str(tmp_path), "--scene", "dam-break", "--warm-steps", "0")
+    assert res.returncode != 0
+    assert "--warm-steps = 0 is outside the allowed range" in res.stderr
+    res = _run("--against", str(tmp_path), "--set", "dp=0.02")
+    assert res.returncode != 0
+    assert "--set is a scene parameter: give --scene too" in res.stderr
+
+
+def test_a_scene_s_own_rates_arguments_are_timed(tmp_path):
+    # --scene: the arguments of the scene solver's last compute_rates call (its walls
+    # included), the same rates bit for bit from a copy of this tree
+    shutil.copytree(
+        ROOT / "fluid_sph", tmp_path / "fluid_sph", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    res = _run(
+        "--against", str(tmp_path), "--scene", "dam-break", "--set", "dp=0.02", "--rounds", "3",
+        "--warm-steps", "2",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = res.stdout
+    assert "scene dam-break dp=0.02:" in out and "fluid particles" in out, out
+    assert "(acc, drho, de): 0.0e+00 0.0e+00 0.0e+00" in out, out
+    assert "ratio other / this (per round): median" in out
