@@ -52,8 +52,9 @@ Implementation (for speed; the physics is that of the plain gather loop in
    margin (``_search_s2``) that keeps every pair of the plain loop's float64 test; the few
    pairs it adds lie in a shell beyond the support (about 3e-5 of it thick in the 1.6 m
    dam-break tank), where every kernel and so every pair term vanishes. The pair terms are
-   float64. Against the float64 search in blocks of 4: the 3D loop 11 % faster, the 2D one
-   6 % (``benchmarks/bench_ab.py``, AMD EPYC; README).
+   float64. Against the float64 search in blocks of 4: the 3D loop about 10 % faster (the
+   benchmark block and the A1 dam-break column alike), the 2D one 6-8 % on the block
+   (``benchmarks/bench_ab.py``, AMD EPYC; README).
 5. The 3D pair terms (``_pair_terms``) first copy the neighbours' records into a contiguous
    buffer, 4 records at a time with in-register transposes (``simd.make_gather4``), then
    run one loop without branches that LLVM vectorises, compiled once per kernel (the
