@@ -103,6 +103,8 @@ def scene_rates_args(name: str, sets: list[str], steps: int):
             fluid.step()
     finally:
         rates.compute_rates = compute_rates
+    if "args" not in seen:
+        raise SystemExit(f"--scene {name}: its fluid solver made no rates.compute_rates call")
     args = seen["args"][:28]  # x ... de: the buffers and the halo are given below
     n = args[7].shape[0]
     desc = f"scene {name} {' '.join(sets)}: {n} entries, {fluid.n_fluid} fluid particles"
@@ -156,9 +158,10 @@ def main(argv=None) -> None:
         what, sargs, halo = scene_rates_args(a.scene, a.set, a.warm_steps)
         numba.set_num_threads(threads)  # the solver sets its own
         out = tuple(sargs[-3:])
+        extra = () if halo is None else (halo,)  # another rank's halo: none in a serial run
         calls = {
-            "this": (this.compute_rates, tuple(sargs) + (this.PackBuffers(), halo)),
-            "other": (other.compute_rates, tuple(sargs) + (other.PackBuffers(), halo)),
+            "this": (this.compute_rates, (*sargs, this.PackBuffers(), *extra)),
+            "other": (other.compute_rates, (*sargs, other.PackBuffers(), *extra)),
         }
     else:
         n = a.n if a.dim == 3 else a.n2d
@@ -173,7 +176,6 @@ def main(argv=None) -> None:
     # the arguments passed (up to the pack buffers) must mean the same in both trees; a
     # later tree may add optional ones after them
     names = [list(inspect.signature(fn).parameters)[: len(fa)] for fn, fa in calls.values()]
-    names = [nm[:29] for nm in names]  # up to the buffers (the halo: an older tree may lack it)
     if names[0] != names[1]:
         raise SystemExit(
             "--against: its rates.compute_rates takes other arguments than this tree's; "
