@@ -80,8 +80,8 @@ def _parse(argv):
 
 
 def scene_rates_args(name: str, sets: list[str], steps: int):
-    """(description, positional args of rates.compute_rates up to ``de``, the halo) of the
-    last of ``steps`` steps of scene ``name`` built with this tree's fsi; the arrays copied."""
+    """(description, the arguments of rates.compute_rates before ``buffers``, the halo) of
+    the last of ``steps`` steps of scene ``name`` built with this tree's fsi; arrays copied."""
     import numpy as np
 
     from fluid_sph import rates
@@ -92,9 +92,14 @@ def scene_rates_args(name: str, sets: list[str], steps: int):
     seen = {}
     compute_rates = rates.compute_rates
 
+    params = list(inspect.signature(compute_rates).parameters)
+    before = params[: params.index("buffers")]
+
     def keep(*args, **kwargs):  # the solver looks compute_rates up in the module
-        seen["args"] = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
-        seen["halo"] = kwargs.get("halo", args[29] if len(args) > 29 else None)
+        given = inspect.signature(compute_rates).bind(*args, **kwargs).arguments
+        seen["args"] = [given[k].copy() if isinstance(given[k], np.ndarray) else given[k]
+                        for k in before]  # fmt: skip
+        seen["halo"] = given.get("halo")
         return compute_rates(*args, **kwargs)
 
     rates.compute_rates = keep
@@ -105,8 +110,8 @@ def scene_rates_args(name: str, sets: list[str], steps: int):
         rates.compute_rates = compute_rates
     if "args" not in seen:
         raise SystemExit(f"--scene {name}: its fluid solver made no rates.compute_rates call")
-    args = seen["args"][:28]  # x ... de: the buffers and the halo are given below
-    n = args[7].shape[0]
+    args = seen["args"]  # x ... de: the buffers and the halo are given in main
+    n = args[before.index("pos_src")].shape[0]
     desc = f"scene {name} {' '.join(sets)}: {n} entries, {fluid.n_fluid} fluid particles"
     return desc, args, seen["halo"]
 

@@ -580,7 +580,9 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
             yb = min(ya + reach, ny)
         # per-tile buffers, as small as they start (as before the split by load)
         cap = _CAP0
-        buf = np.empty(cap + 12, dtype=np.uint64)  # neighbour indices of one particle
+        # neighbour indices of one particle; with total + 4 <= cap (below) store8's writes,
+        # up to 7 past the count, end by cap + 3
+        buf = np.empty(cap + 8, dtype=np.uint64)
         G = np.empty((_NR, cap))
         T = np.empty((_NA, cap))
         w = np.empty(_NA)  # scratch for the j-side weights of _scatter
@@ -624,7 +626,7 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
                                 total += hi - lo
                     if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
                         cap = 2 * total + 75
-                        buf = np.empty(cap + 12, dtype=np.uint64)
+                        buf = np.empty(cap + 8, dtype=np.uint64)
                         G = np.empty((_NR, cap))
                         T = np.empty((_NA, cap))
                     wall_i = not FL[i]
