@@ -25,9 +25,18 @@ its halo, the halo-halo pairs among them) and each rank's solver timed alone aga
 fixed halo, step by step interleaved with the serial solver: the ranks' extra work without
 the second busy core.
 
+With ``--interleaved`` it measures the same speed-up and ceiling in one ``mpiexec -n 2``
+launch, step by step interleaved, so that this VM's drift from launch to launch (up to 30 %)
+hits every configuration alike: each round steps a serial solver of the whole problem on one
+rank while the other sleeps (alternating ranks), then on both ranks at once (the ceiling),
+then the distributed fluid; with ``--against DIR`` also the distributed fluid of another
+tree's ``fluid_sph/distributed.py`` (run with this tree's solver, so only the decomposition's
+code differs), which gives an A/B of that module.
+
 Usage::
 
     .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3]
+    .venv/bin/python benchmarks/bench_mpi.py --interleaved [--against DIR] [--dp 0.01] [--steps 60]
     .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile]
 
 Run it on an otherwise idle machine: the figures are ratios measured in one run.
@@ -104,6 +113,135 @@ def worker(args) -> None:
         )
     if comm.rank == 0:
         print("RESULT " + json.dumps(out), flush=True)
+
+
+def _other_distributed(tree: str):
+    """``fluid_sph/distributed.py`` of another tree as a module of this tree's package (its
+    relative imports take this tree's solver and state)."""
+    import importlib.util
+
+    path = pathlib.Path(tree).resolve() / "fluid_sph" / "distributed.py"
+    if not path.is_file():
+        raise SystemExit(f"bench_mpi: --against {tree!r} holds no fluid_sph/distributed.py")
+    name = "fluid_sph._distributed_other"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _sleep_until(req) -> None:
+    """Wait for a non-blocking collective without spinning a core."""
+    while not req.Test():
+        time.sleep(2e-4)
+
+
+def interleaved_worker(args) -> None:
+    """The configurations of one round, step by step (see the module docstring)."""
+    import dataclasses
+
+    from mpi4py import MPI
+
+    import fsi.api as api
+    from fluid_sph.distributed import DistributedFluid
+    from fluid_sph.solver import FluidSolver
+
+    comm = MPI.COMM_WORLD
+    if comm.size != 2:
+        raise SystemExit("bench_mpi --interleaved runs on 2 ranks")
+
+    def build():
+        return api.build_scene("dam-break", dim=3, dp=args.dp, t_end=10.0).fluid
+
+    built = build()
+    cfg1 = dataclasses.replace(built.cfg, domain_lo=tuple(built.domain_lo),
+                               domain_hi=tuple(built.domain_hi), threads=1)  # fmt: skip
+    serial = FluidSolver(cfg1, built.state)
+    serial.c_ref = built.c_ref
+    fluids = {"this": DistributedFluid(build(), comm, threads=1,
+                                       boundary_weight=args.boundary_weight)}  # fmt: skip
+    if args.against:
+        other = _other_distributed(args.against)
+        fluids["other"] = other.DistributedFluid(build(), comm, threads=1,
+                                                 boundary_weight=args.boundary_weight)  # fmt: skip
+    for _ in range(args.warmup):
+        serial.step()
+        for f in fluids.values():
+            f.step()
+    ms = {"alone": [], "pair": [], **{k: [] for k in fluids}}
+    comm_s = {k: 0.0 for k in fluids}
+    for k in range(args.steps):
+        # one rank alone (the ranks take turns), the other asleep
+        comm.Barrier()
+        t0 = time.perf_counter()
+        if comm.rank == k % 2:
+            serial.step()
+            dt_alone = time.perf_counter() - t0
+            comm.Ibarrier().Wait()
+        else:
+            _sleep_until(comm.Ibarrier())
+            dt_alone = 0.0
+        ms["alone"].append(1e3 * comm.allreduce(dt_alone, op=MPI.MAX))
+        # both ranks at once: the slower one
+        comm.Barrier()
+        t0 = time.perf_counter()
+        serial.step()
+        ms["pair"].append(1e3 * comm.allreduce(time.perf_counter() - t0, op=MPI.MAX))
+        order = list(fluids) if k % 2 == 0 else list(fluids)[::-1]
+        for name in order:
+            f = fluids[name]
+            c0 = f.comm_time
+            comm.Barrier()
+            t0 = time.perf_counter()
+            f.step()
+            comm.Barrier()
+            ms[name].append(1e3 * (time.perf_counter() - t0))
+            comm_s[name] += comm.allreduce(f.comm_time - c0, op=MPI.MAX)
+    if comm.rank == 0:
+        out = {"ms": ms, "comm_s": comm_s, "particles": serial.state.n}
+        print("RESULT " + json.dumps(out), flush=True)
+
+
+def interleaved(a) -> None:
+    from fsi.dryrun import cpu_model
+
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs; load average {os.getloadavg()}")
+    cmd, env = _command(2, 1, "interleaved", a)
+    if a.against:
+        if not (pathlib.Path(a.against) / "fluid_sph" / "distributed.py").is_file():
+            raise SystemExit(
+                f"bench_mpi: --against {a.against!r} holds no fluid_sph/distributed.py"
+            )
+        cmd += ["--against", str(pathlib.Path(a.against).resolve())]
+    r = _result(cmd, *_run(cmd, env))
+    ms = {k: np.array(v) for k, v in r["ms"].items()}
+    n = a.steps
+    print(f"3D dam break, dp {a.dp} m ({r['particles']:,} particles), {n} rounds after "
+          f"{a.warmup} warm-up steps, one mpiexec -n 2 launch, one thread a rank")  # fmt: skip
+    names = {"alone": "serial solver, one rank alone (the other asleep)",
+             "pair": "serial solver on both ranks at once (the slower)",
+             "this": "2 ranks x 1 thread, this tree",
+             "other": f"2 ranks x 1 thread, {a.against}"}  # fmt: skip
+    for k, v in ms.items():
+        p25, p50, p75 = np.percentile(v, [25, 50, 75])
+        print(f"  {names[k]:52s} {p50:7.1f} ms/step (p25-p75 {p25:.1f}-{p75:.1f})")
+    alone, pair, this = (np.median(ms[k]) for k in ("alone", "pair", "this"))
+    sp = alone / this
+    ceiling = 2.0 * alone / pair
+    per_round = np.median(ms["alone"] / ms["this"])
+    print(f"speed-up 1 -> 2 ranks at 1 thread each: {sp:.2f} (medians; per round "
+          f"{per_round:.2f}; goal >= 1.8)")  # fmt: skip
+    print(f"this machine's ceiling (2 x alone / both at once): {ceiling:.2f}; the 2-rank "
+          f"speed-up is {100 * sp / ceiling:.0f} % of it")  # fmt: skip
+    for k in [q for q in ("this", "other") if q in ms]:
+        share = r["comm_s"][k] / (1e-3 * ms[k].sum())
+        print(f"communication share of a step ({k}; slowest rank, waiting included): "
+              f"{100 * share:.1f} %")  # fmt: skip
+    if "other" in ms:
+        ratio = ms["other"] / ms["this"]
+        p25, p50, p75 = np.percentile(ratio, [25, 50, 75])
+        print(f"other / this per round: {p50:.3f} (p25-p75 {p25:.3f}-{p75:.3f})")
 
 
 @njit(cache=True)
@@ -252,10 +390,14 @@ def _command(ranks: int, threads: int, mode: str, a) -> tuple[list[str], dict]:
     return cmd, dict(os.environ, NUMBA_NUM_THREADS=str(threads))
 
 
+def _run(cmd, env) -> tuple[str, str]:
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    return r.stdout, r.stderr
+
+
 def launch(ranks: int, threads: int, mode: str, a) -> dict:
     cmd, env = _command(ranks, threads, mode, a)
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
-    return _result(cmd, r.stdout, r.stderr)
+    return _result(cmd, *_run(cmd, env))
 
 
 def _result(cmd, stdout: str, stderr: str) -> dict:
@@ -285,6 +427,10 @@ def main() -> None:
                     help="the ranks' work in one process: pair counts, each rank timed alone")  # fmt: skip
     ap.add_argument("--profile", action="store_true",
                     help="with --alone: cProfile self times of the serial and each rank's step")  # fmt: skip
+    ap.add_argument("--interleaved", action="store_true",
+                    help="serial, both-at-once and 2-rank steps interleaved in one launch")  # fmt: skip
+    ap.add_argument("--against", default=None, metavar="DIR",
+                    help="with --interleaved: also another tree's distributed fluid (A/B)")  # fmt: skip
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--mode", default="serial", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -295,8 +441,20 @@ def main() -> None:
         a.boundary_weight = BOUNDARY_WEIGHT
     if a.profile and not a.alone:
         ap.error("--profile = True needs --alone (it profiles the ranks' solvers in one process)")
+    if a.against is not None and not (a.interleaved or a.worker):
+        ap.error(f"--against = {a.against!r} needs --interleaved")
+    if a.interleaved and a.alone:
+        ap.error("--interleaved and --alone are two different measurements: give one")
+    if a.steps < 1 or a.warmup < 1:
+        ap.error(f"--steps = {a.steps}, --warmup = {a.warmup}: both must be >= 1")
     if a.worker:
-        worker(a)
+        if a.mode == "interleaved":
+            interleaved_worker(a)
+        else:
+            worker(a)
+        return
+    if a.interleaved:
+        interleaved(a)
         return
     if a.alone:
         alone(a)
@@ -350,13 +508,14 @@ def main() -> None:
     print("weak scaling ON PAPER (not measured): N/2 particles per rank, slabs along the tank,")
     print(f"  from the measured halo ({halo:,.0f} particles a face) and compute time per step "
           f"({1e3 * t_comp:.1f} ms); assumed network: latency {latency * 1e6:.0f} us, bandwidth "
-          f"{bandwidth / 1e9:.0f} GB/s; the halo and the migration as exchanges with the two "
-          "neighbours (today they use alltoall, R - 1 messages a rank, fine at 2 ranks, to "
-          "be replaced by neighbour sends before 8+)")  # fmt: skip
+          f"{bandwidth / 1e9:.0f} GB/s; the halo and the migration go point to point to the "
+          "partners (the two neighbouring slabs while each slab is wider than the halo's "
+          "reach), the guards' verdict rides on the energies' reduction")  # fmt: skip
     for r in (8, 16, 32, 64):
-        # 2 neighbours x (halo + migration) messages, and 3 reductions (dt, guards, energies)
-        # of 2 log2(R) latency hops each (recursive doubling)
-        msgs = 2 * 2 + 3 * 2 * int(np.ceil(np.log2(r)))
+        # 2 neighbours x (halo + migration) messages, and 2 reductions (dt; the energies with
+        # the guards' and the migration's flags) of 2 log2(R) latency hops each (recursive
+        # doubling)
+        msgs = 2 * 2 + 2 * 2 * int(np.ceil(np.log2(r)))
         bytes_ = 2 * halo * d2["record_bytes"]
         t_comm = msgs * latency + bytes_ / bandwidth
         eff = t_comp / (t_comp * (1 + halo / own) + t_comm)  # one more face of pair work

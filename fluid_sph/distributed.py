@@ -18,21 +18,32 @@ cuts are recomputed and the particles migrate to their new owners.
 Per step:
 
 1. rates: inside :meth:`FluidSolver.compute_rates`, after the EOS, each rank sends to
-   every other rank its particles within one kernel support of that rank's slab
-   (positions, the rates' velocities, density, pressure, sound speed, mass, kind: one
-   alltoall), and takes the ones it receives as halo entries: they enter the sums (with
+   each partner its particles within one kernel support of that partner's slab
+   (positions, the rates' velocities, density, pressure, sound speed, mass, kind), and
+   takes the ones it receives as halo entries: they enter the sums (with
    their symmetry-plane images), their rates are not written. Since every particle lies in
    its owner's slab when the rates are taken, the halo holds every neighbour within the
    support of every local particle: the local sums equal the serial ones but for the
    order of the terms (round-off).
 2. dt: the minimum of the ranks' candidates (one allreduce).
-3. advance: the local leap-frog; then the guards on every rank, their verdict shared (one
-   allgather): a rank that finds a non-finite value, a density out of range or a
-   particle outside the domain makes every rank raise the same
+3. advance: the local leap-frog; then the guards on every rank, their verdict shared
+   with the energies' global sums (one allreduce; the diagnoses follow in one allgather
+   only when some rank failed): a rank that finds a non-finite value, a density out of
+   range or a particle outside the domain makes every rank raise the same
    :class:`~fluid_sph.solver.SimulationUnstable`, which names the rank; the energy guard
-   uses the global sums (one allreduce).
+   uses the global sums.
 4. migration: particles that left their slab go to the rank that owns their new position,
-   with their ids and all their state (one alltoall); none is lost or duplicated.
+   with their ids and all their state (point-to-point with the partners; one alltoall
+   after a rebalance, or when a particle jumped beyond the partners: that allreduce
+   carries the flag); none is lost or duplicated.
+
+Partners: the ranks whose slabs lie less than the halo's reach apart (``_partner_mask``,
+from the cuts alone, so every rank computes the same relation): the two neighbours at
+most while every slab is at least one reach wide, so a step sends 2 halo and 2 migration
+messages a rank whatever R (no alltoall of R - 1 mostly empty messages). An entry beyond
+its partners' bands when the rates are taken (which the slabs exclude: every particle
+lies in its owner's slab after the migration, a surface image within two supports of its
+particle) would lose pairs, so it stops every rank at the step's shared verdict.
 
 Threads: each rank runs ``threads`` Numba threads; by default the cores this process may
 use divided by the ranks on its node (``default_threads``), so ranks x threads never
@@ -330,6 +341,11 @@ class DistributedFluid:
         # s of comm_time spent in the halo exchange, which runs inside compute_rates (inside
         # the local solver's "search" timing, waiting for the other ranks included)
         self.halo_time = 0.0
+        self._partners_key = None  # the cuts and reach _partner_mask was computed for
+        self._partners = None
+        # a message from _halo when an entry lay beyond the partners' bands (raised at the
+        # step's shared verdict)
+        self._halo_escape = None
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
 
@@ -431,14 +447,24 @@ class DistributedFluid:
         """Leap-frog of every rank's particles to k+1, the guards across ranks, migration."""
         local = self.local
         failure = None
+        owner = None
         try:
             local.advance(dt, guard=False)
             local._guard_particles(local._suspects)
+            if self._halo_escape is not None:
+                raise RuntimeError(self._halo_escape)
+            owner = self.decomp.owner(local.state.x)
         except Exception as exc:  # noqa: BLE001 - shared with every rank, then raised
             failure = _diagnosis(exc, self.rank)
-        self._sum_energies()  # also when a guard tripped: the summary reports them
-        self._raise_if_any(failure)
-        self._migrate()
+        # a particle that moved to a rank beyond the partners (a jump of more than the
+        # halo's reach in one step) takes the general exchange, on every rank
+        far = owner is not None and bool(np.any(~self._partner_mask()[owner]))
+        # the energies and both flags in one reduction (also when a guard tripped: the
+        # summary reports the energies); the diagnoses only when some rank failed
+        failed, far_ranks = self._sum_energies(failure is not None, far)
+        if failed:
+            self._raise_if_any(failure)
+        self._migrate(owner, general=far_ranks > 0)
         local._guard_step(dt)  # dt and dt0 are the same on every rank
         local._guard_energy(self.energy, self.energy0, self.external_work, self.energy_scale)
         if local.step_count % self.rebalance_interval == 0:
@@ -575,33 +601,80 @@ class DistributedFluid:
             raise exc
         raise RuntimeError(f"rank {first['rank']} failed: {first['message']}")
 
+    def _reach(self) -> tuple[float, float]:
+        """(w, e) m: the halo's width beyond a slab (one support; three with surface
+        images, since an image lies up to two supports from its particle and the fluid
+        within one support of it must be here), and how far beyond its slab a rank's
+        entries may lie when the rates are taken (0: every particle lies in its owner's
+        slab after the migration; two supports with surface images)."""
+        s = self.cfg.support
+        if self.local._ghost_provider is not None:
+            return 3.0 * s, 2.0 * s
+        return s, 0.0
+
+    def _partner_mask(self) -> np.ndarray:
+        """(R,) bool: the ranks this one exchanges with (itself included), from the cuts
+        alone, so every rank computes the same symmetric relation: slabs less than w + e
+        apart (``_reach``), i.e. the ranks whose halo bands this rank's entries may reach,
+        which are also the ones whose entries may reach its band. Adjacent slabs always."""
+        w, e = self._reach()
+        key = (self.decomp.cuts.tobytes(), w, e)
+        if self._partners_key != key:
+            r = self.rank
+            lo = np.array([self.decomp.bounds(q)[0] for q in range(self.size)])
+            hi = np.array([self.decomp.bounds(q)[1] for q in range(self.size)])
+            # the gap between slab q and this one (<= 0 for this slab and the adjacent
+            # ones; the ends' infinities never meet as inf - inf)
+            gap = np.maximum(lo - hi[r], lo[r] - hi)
+            self._partners = gap < w + e
+            self._partners[r] = True
+            self._partners_key = key
+        return self._partners
+
+    def _exchange(self, send: dict, tag: int) -> list:
+        """Point-to-point: ``send`` {partner rank: object} to every partner (None where a
+        partner gets nothing), and what every partner sent here, in rank order."""
+        from mpi4py import MPI
+
+        mask = self._partner_mask()
+        peers = [q for q in range(self.size) if mask[q] and q != self.rank]
+        reqs = [self.comm.isend(send.get(q), dest=q, tag=tag) for q in peers]
+        recv = [self.comm.recv(source=q, tag=tag) for q in peers]
+        MPI.Request.waitall(reqs)
+        return recv
+
     def _halo(self, x, v, rho, p, c, m, kind) -> HaloBatch | None:
-        """The halo provider: send my particles near the other slabs, take theirs."""
+        """The halo provider: send my particles near the partners' slabs, take theirs."""
         import time as _time
 
         t0 = _time.perf_counter()
-        # one support; three with surface images (an image lies up to two supports from its
-        # particle, and the fluid within one support of it must be here)
-        w = self.cfg.support * (3.0 if self.local._ghost_provider is not None else 1.0)
-        a = x[:, self.axis]
+        w, e = self._reach()
         dim = x.shape[1]
-        send = []
+        lo_me, hi_me = self.decomp.bounds(self.rank)
+        a_min, a_max = _axis_range(x, self.axis)
+        if x.shape[0] and (a_min < lo_me - e or a_max >= hi_me + e) and self._halo_escape is None:
+            # an entry beyond the partners' bands: its pairs with non-partners are lost.
+            # Stopped on every rank at this step's shared verdict (advance), not here
+            self._halo_escape = (
+                f"an entry of rank {self.rank} lies at {self.axis}-coordinate "
+                f"{a_min if a_min < lo_me - e else a_max:.6g} m, beyond its slab "
+                f"[{lo_me:.6g}, {hi_me:.6g}) m by more than {e:.4g} m: the halo exchange "
+                "with the neighbouring slabs would miss its pairs"
+            )
+        mask = self._partner_mask()
+        x = np.ascontiguousarray(x)
+        v = np.ascontiguousarray(v)
+        send = {}
         for q in range(self.size):
-            if q == self.rank:
-                send.append(None)
+            if q == self.rank or not mask[q]:
                 continue
             lo, hi = self.decomp.bounds(q)
-            sel = np.flatnonzero((a >= lo - w) & (a < hi + w))
-            rows = np.empty((sel.size, 2 * dim + 5))  # only the rows that go
-            rows[:, :dim] = x[sel]
-            rows[:, dim : 2 * dim] = v[sel]
-            rows[:, 2 * dim] = rho[sel]
-            rows[:, 2 * dim + 1] = p[sel]
-            rows[:, 2 * dim + 2] = c[sel]
-            rows[:, 2 * dim + 3] = m[sel]
-            rows[:, 2 * dim + 4] = kind[sel]
-            send.append(rows)
-        recv = self.comm.alltoall(send)
+            send[q] = _halo_rows(
+                x, v, np.ascontiguousarray(rho), np.ascontiguousarray(p),
+                np.ascontiguousarray(c), np.ascontiguousarray(m),
+                np.ascontiguousarray(kind, dtype=np.int8), self.axis, lo - w, hi + w,
+            )  # fmt: skip
+        recv = self._exchange(send, _HALO_TAG)
         got = [r for r in recv if r is not None and r.shape[0]]
         spent = _time.perf_counter() - t0
         self.comm_time += spent
@@ -611,7 +684,7 @@ class DistributedFluid:
         self.halo_evaluations += 1
         if not got:
             return None
-        h = np.concatenate(got)
+        h = got[0] if len(got) == 1 else np.concatenate(got)
         return HaloBatch(
             x=np.ascontiguousarray(h[:, :dim]),
             v=np.ascontiguousarray(h[:, dim : 2 * dim]),
@@ -622,20 +695,31 @@ class DistributedFluid:
             kind=h[:, 2 * dim + 4].astype(np.int8),
         )
 
-    def _migrate(self) -> None:
-        """Send the particles that left this rank's slab to their new owners."""
+    def _migrate(self, owner: np.ndarray | None = None, general: bool = True) -> None:
+        """Send the particles that left this rank's slab to their new owners (collective).
+
+        Args:
+            owner: (n_local,) each particle's owner under the current cuts (None: computed).
+            general: every rank to every rank (one alltoall: after the cuts moved, or when
+                some particle jumped beyond the partners); otherwise point-to-point with the
+                partners only (``_partner_mask``), the same choice on every rank.
+        """
         import time as _time
 
         t0 = _time.perf_counter()
         s = self.local.state
-        owner = self.decomp.owner(s.x)
+        if owner is None:
+            owner = self.decomp.owner(s.x)
         leaving = owner != self.rank
         n_out = int(np.count_nonzero(leaving))
-        send = [None] * self.size
+        send = {}
         if n_out:
             for q in np.unique(owner[leaving]):
                 send[int(q)] = _subset(s, np.flatnonzero(owner == q))
-        recv = self.comm.alltoall(send)
+        if general:
+            recv = self.comm.alltoall([send.get(q) for q in range(self.size)])
+        else:
+            recv = self._exchange(send, _MIGRATE_TAG)
         got = [r for r in recv if r is not None]
         if n_out or got:
             keep = _subset(s, np.flatnonzero(~leaving))
@@ -646,7 +730,10 @@ class DistributedFluid:
         self.local.state = state
         self.local._v_pred = np.zeros_like(state.x)  # rewritten before every evaluation
 
-    def _sum_energies(self) -> None:
+    def _sum_energies(self, failed: bool = False, far: bool = False) -> tuple[int, int]:
+        """The global energies and running sums (one Allreduce), with two flags summed in
+        the same reduction: returns (ranks whose guards or code failed, ranks with a
+        particle bound beyond the partners)."""
         import time as _time
 
         from mpi4py import MPI
@@ -655,19 +742,21 @@ class DistributedFluid:
         local = self.local
         first = self.energy0 is None and local.energy0 is not None
         vals = np.array(
-            [*local.energy, local.external_work, local.energy_error_estimate]
+            [float(failed), float(far), *local.energy, local.external_work,
+             local.energy_error_estimate]
             + ([*local.energy0, local.energy_scale] if first else []),
             dtype=np.float64,
-        )
+        )  # fmt: skip
         tot = np.empty_like(vals)
         self.comm.Allreduce(vals, tot, op=MPI.SUM)
-        self.energy = (float(tot[0]), float(tot[1]), float(tot[2]))
-        self.external_work = float(tot[3])
-        self.energy_error_estimate = float(tot[4])
+        self.energy = (float(tot[2]), float(tot[3]), float(tot[4]))
+        self.external_work = float(tot[5])
+        self.energy_error_estimate = float(tot[6])
         if first:
-            self.energy0 = (float(tot[5]), float(tot[6]), float(tot[7]))
-            self.energy_scale = float(tot[8])
+            self.energy0 = (float(tot[7]), float(tot[8]), float(tot[9]))
+            self.energy_scale = float(tot[10])
         self.comm_time += _time.perf_counter() - t0
+        return int(round(tot[0])), int(round(tot[1]))
 
     def particle_counts(self) -> list[int]:
         """Particles on each rank, (R,) (collective)."""
@@ -832,3 +921,45 @@ def _concat(parts: list[ParticleState]) -> ParticleState:
     return ParticleState(
         **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(parts[0])}
     )
+
+
+#: message tags of the point-to-point exchanges
+_HALO_TAG = 71
+_MIGRATE_TAG = 72
+
+
+@numba.njit(cache=True)
+def _axis_range(x, axis):
+    """(min, max) of x[:, axis] (inf, -inf for no rows)."""
+    lo = np.inf
+    hi = -np.inf
+    for i in range(x.shape[0]):
+        a = x[i, axis]
+        lo = min(lo, a)
+        hi = max(hi, a)
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def _halo_rows(x, v, rho, p, c, m, kind, axis, lo, hi):
+    """The rows (k, 2 dim + 5) that go to one rank: x, v, rho, p, c, m, kind of the entries
+    with lo <= x[:, axis] < hi (m), in index order (one pass to count, one to copy)."""
+    n, dim = x.shape
+    k = 0
+    for i in range(n):
+        if x[i, axis] >= lo and x[i, axis] < hi:
+            k += 1
+    rows = np.empty((k, 2 * dim + 5))
+    r = 0
+    for i in range(n):
+        if x[i, axis] >= lo and x[i, axis] < hi:
+            for d in range(dim):
+                rows[r, d] = x[i, d]
+                rows[r, dim + d] = v[i, d]
+            rows[r, 2 * dim] = rho[i]
+            rows[r, 2 * dim + 1] = p[i]
+            rows[r, 2 * dim + 2] = c[i]
+            rows[r, 2 * dim + 3] = m[i]
+            rows[r, 2 * dim + 4] = kind[i]
+            r += 1
+    return rows

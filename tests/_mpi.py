@@ -19,10 +19,13 @@ def mpiexec() -> str:
     return exe
 
 
-def run_marked_mpi(test_file: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    """Run the ``mpi``-marked tests of ``test_file`` on two ranks; returns the process."""
-    cmd = [mpiexec(), "-n", "2", sys.executable, "-m", "pytest", "-q", "-s", "-m", "mpi",
-           "-p", "no:cacheprovider", str(Path(test_file))]  # fmt: skip
+def run_marked_mpi(
+    test_file: str, timeout: float = 600, ranks: int = 2, marker: str = "mpi"
+) -> subprocess.CompletedProcess:
+    """Run the ``marker``-marked tests of ``test_file`` on ``ranks`` ranks (more ranks than
+    cores oversubscribe them: slower, the same results); returns the process."""
+    cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "pytest", "-q", "-s", "-m",
+           marker, "-p", "no:cacheprovider", str(Path(test_file))]  # fmt: skip
     r = subprocess.run(
         cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=dict(os.environ)
     )

@@ -1,6 +1,8 @@
 """The fluid divided over MPI ranks (fluid_sph.distributed): halos, migration, guards.
 
-The ``mpi``-marked tests run under ``mpiexec -n 2`` (launched by ``test_two_ranks``); each
+The ``mpi``-marked tests run under ``mpiexec -n 2`` (launched by ``test_two_ranks``), the
+``mpi3``-marked ones under ``mpiexec -n 3`` (``test_three_ranks``: the outer slabs are no
+partners, so the point-to-point exchanges are tested where they differ from an alltoall); each
 compares the two-rank fluid with the same fluid on one process (built on every rank from
 the same scene, stepped with COMM_SELF semantics: a plain FluidSolver).
 
@@ -137,6 +139,123 @@ def test_migration_loses_and_duplicates_nothing():
 
 
 @pytest.mark.mpi
+def test_an_entry_outside_its_slab_stops_every_rank():
+    """A particle moved by hand into the other rank's slab, past the halo band, between two
+    steps (nothing in a run does this: the migration puts every particle in its owner's
+    slab): its pairs with that rank's particles beyond the band would be lost, so both ranks
+    stop at the step's shared verdict, naming the rank and the coordinate (a hang would time
+    the launcher out)."""
+    world = _world()
+    dist = DistributedFluid(
+        api.build_scene("dam-break", dim=2, dp=0.03, t_end=1.0).fluid, world, threads=1
+    )
+    dist.step()
+    w, _ = dist._reach()
+    if world.rank == 0:
+        i = int(np.flatnonzero(dist.state.kind == 0)[0])
+        dist.state.x[i] = (dist.decomp.cuts[0] + 2.0 * w, 0.55)  # in the air
+    with pytest.raises(RuntimeError, match=r"rank 0 failed: .*beyond its slab"):
+        dist.step()
+
+
+class _SpyComm:
+    """A communicator that records the point-to-point destinations (tag, rank, whether
+    something was sent) and counts the alltoall calls, passing everything on."""
+
+    def __init__(self, comm):
+        self._comm = comm
+        self.sends = []
+        self.alltoalls = 0
+
+    def isend(self, obj, dest, tag):
+        n = 0 if obj is None else obj.n if hasattr(obj, "n") else len(obj)
+        self.sends.append((tag, dest, n > 0))
+        return self._comm.isend(obj, dest=dest, tag=tag)
+
+    def alltoall(self, objs):
+        self.alltoalls += 1
+        return self._comm.alltoall(objs)
+
+    def __getattr__(self, name):
+        return getattr(self._comm, name)
+
+
+def _world3():
+    w = _world()
+    if w.size != 3:
+        pytest.skip("runs under mpiexec -n 3 (test_three_ranks)")
+    return w
+
+
+@pytest.mark.mpi3
+def test_three_slabs_exchange_with_their_neighbours_only_and_match_serial():
+    """Three slabs along a 2D dam break: the outer ranks are no partners (the middle slab
+    is wider than the halo's reach), every halo and migration message goes to a neighbour
+    (no alltoall between rebalances), particles do migrate, and after 600 steps the state
+    is the serial one (tolerance: module docstring)."""
+    from fluid_sph.distributed import _HALO_TAG, _MIGRATE_TAG
+
+    world = _world3()
+    serial = api.build_scene("dam-break", dim=2, dp=0.03, t_end=1.0).fluid
+    fluid = api.build_scene("dam-break", dim=2, dp=0.03, t_end=1.0).fluid
+    dist = DistributedFluid(fluid, world, threads=1, rebalance_interval=10**6)
+    w, e = dist._reach()
+    assert np.diff(dist.decomp.cuts)[0] >= w + e
+    expected = [[True, True, False], [True, True, True], [False, True, True]][world.rank]
+    assert dist._partner_mask().tolist() == expected
+    spy = _SpyComm(world)
+    dist.comm = spy
+    for _ in range(600):
+        assert dist.step() == pytest.approx(serial.step(), rel=1e-12)
+    assert spy.alltoalls == 0
+    neighbours = {q for q in (world.rank - 1, world.rank + 1) if 0 <= q < 3}
+    for tag in (_HALO_TAG, _MIGRATE_TAG):
+        dests = [d for t, d, _ in spy.sends if t == tag]
+        assert set(dests) == neighbours and len(dests) == 600 * len(neighbours)
+    migrated = world.allreduce(sum(sent for t, _, sent in spy.sends if t == _MIGRATE_TAG))
+    assert migrated > 0
+    g = GlobalView(dist).state
+    s = serial.state
+    x, v, rho = _by_pid(s.pid, s.x, s.v, s.rho)
+    assert np.array_equal(g.pid, np.arange(s.n))
+    for got, ref in ((g.x, x), (g.v, v), (g.rho, rho)):
+        assert np.abs(got - ref).max() <= 1e-9 * max(np.abs(ref).max(), 1e-30)
+
+
+@pytest.mark.mpi3
+def test_a_jump_beyond_the_partners_takes_the_general_exchange():
+    """A particle of rank 0 placed in rank 2's slab (no partner of rank 0) just before the
+    leap-frog: the flag in the energies' reduction sends every rank through one alltoall,
+    the particle arrives on rank 2, nothing is lost or duplicated, and the run goes on."""
+    world = _world3()
+    fluid = api.build_scene("dam-break", dim=2, dp=0.03, t_end=1.0).fluid
+    n = fluid.state.n
+    dist = DistributedFluid(fluid, world, threads=1, rebalance_interval=10**6)
+    assert not dist._partner_mask()[2 - world.rank] or world.rank == 1
+    dist.step()
+    spy = _SpyComm(world)
+    dist.comm = spy
+    dist.compute_rates()
+    dt = dist.cfg.dt_scale * dist.stable_dt()
+    pid = None
+    if world.rank == 0:
+        i = int(np.flatnonzero(dist.state.kind == 0)[0])
+        pid = int(dist.state.pid[i])
+        lo, hi = dist.decomp.bounds(2)
+        dist.state.x[i] = (lo + 0.25, 0.55)  # in the air over the dry floor
+        dist.state.v[i] = 0.0
+    pid = world.bcast(pid, root=0)
+    dist.advance(dt)
+    assert spy.alltoalls == 1
+    ids = np.concatenate(world.allgather(dist.state.pid))
+    assert np.array_equal(np.sort(ids), np.arange(n))
+    assert (pid in dist.state.pid) == (world.rank == 2)
+    for _ in range(5):
+        dist.step()
+    assert np.all(dist.decomp.owner(dist.state.x) == world.rank)
+
+
+@pytest.mark.mpi
 def test_failure_on_one_rank_stops_both():
     """A NaN on rank 1 only: both ranks raise the same diagnosis, naming rank 1 (a hang
     would time the launcher out)."""
@@ -237,7 +356,18 @@ def test_two_ranks():
     from _mpi import run_marked_mpi
 
     r = run_marked_mpi(__file__, timeout=600)
-    assert "10 passed" in r.stdout
+    assert "11 passed" in r.stdout
+
+
+def test_three_ranks():
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("already running under MPI")
+    from _mpi import run_marked_mpi
+
+    r = run_marked_mpi(__file__, timeout=600, ranks=3, marker="mpi3")
+    assert "2 passed" in r.stdout
 
 
 # ----------------------------------------------------- fsi run under mpiexec -n 2 (the CLI)

@@ -1,0 +1,38 @@
+"""benchmarks/bench_mpi.py: its interleaved A/B runs and refuses bad input (the figures
+themselves are measured by the script, not asserted here)."""
+
+import shutil
+import subprocess
+import sys
+
+from _mpi import ROOT, mpiexec
+
+SCRIPT = ROOT / "benchmarks" / "bench_mpi.py"
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)  # fmt: skip
+
+
+def test_interleaved_against_a_copy_of_this_tree(tmp_path):
+    mpiexec()  # fails the test if the venv's MPI is missing
+    shutil.copytree(ROOT / "fluid_sph", tmp_path / "fluid_sph",
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    r = _run("--interleaved", "--against", str(tmp_path), "--dp", "0.05", "--steps", "4",
+             "--warmup", "1")  # fmt: skip
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    for line in ("serial solver, one rank alone", "2 ranks x 1 thread, this tree",
+                 "speed-up 1 -> 2 ranks", "other / this per round"):  # fmt: skip
+        assert line in r.stdout, r.stdout
+
+
+def test_bad_input_is_refused(tmp_path):
+    r = _run("--against", str(tmp_path))
+    assert r.returncode == 2 and "--against" in r.stderr and "needs --interleaved" in r.stderr
+    r = _run("--interleaved", "--against", str(tmp_path))
+    assert r.returncode != 0 and "holds no fluid_sph/distributed.py" in r.stderr
+    r = _run("--interleaved", "--alone")
+    assert r.returncode == 2 and "two different measurements" in r.stderr
+    r = _run("--steps", "0")
+    assert r.returncode == 2 and "--steps = 0" in r.stderr
