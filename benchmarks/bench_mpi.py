@@ -119,12 +119,18 @@ def _other_distributed(tree: str):
     """``fluid_sph/distributed.py`` of another tree as a module of this tree's package (its
     relative imports take this tree's solver and state)."""
     import importlib.util
+    import shutil
+    import tempfile
 
     path = pathlib.Path(tree).resolve() / "fluid_sph" / "distributed.py"
     if not path.is_file():
         raise SystemExit(f"bench_mpi: --against {tree!r} holds no fluid_sph/distributed.py")
+    # a copy, so that Numba caches its functions beside the copy: entries cached under this
+    # module name beside the other tree's file would break that tree's own imports
+    copy = pathlib.Path(tempfile.mkdtemp(prefix="bench_mpi_other_")) / "distributed_other.py"
+    shutil.copyfile(path, copy)
     name = "fluid_sph._distributed_other"
-    spec = importlib.util.spec_from_file_location(name, path)
+    spec = importlib.util.spec_from_file_location(name, copy)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
@@ -171,6 +177,8 @@ def interleaved_worker(args) -> None:
             f.step()
     ms = {"alone": [], "pair": [], **{k: [] for k in fluids}}
     comm_s = {k: 0.0 for k in fluids}
+    # the halo exchange and the migration (where the tree's fluid times them), slowest rank
+    part_s = {k: {"halo": 0.0, "migration": 0.0} for k in fluids}
     for k in range(args.steps):
         # one rank alone (the ranks take turns), the other asleep
         comm.Barrier()
@@ -192,14 +200,25 @@ def interleaved_worker(args) -> None:
         for name in order:
             f = fluids[name]
             c0 = f.comm_time
+            p0 = {
+                q: getattr(f, f"{a}_time", 0.0)
+                for q, a in (("halo", "halo"), ("migration", "migrate"))
+            }
             comm.Barrier()
             t0 = time.perf_counter()
             f.step()
             comm.Barrier()
             ms[name].append(1e3 * (time.perf_counter() - t0))
             comm_s[name] += comm.allreduce(f.comm_time - c0, op=MPI.MAX)
+            for q, a in (("halo", "halo"), ("migration", "migrate")):
+                spent = getattr(f, f"{a}_time", None)
+                if spent is None:
+                    part_s[name][q] = None
+                elif part_s[name][q] is not None:
+                    part_s[name][q] += comm.allreduce(spent - p0[q], op=MPI.MAX)
     if comm.rank == 0:
-        out = {"ms": ms, "comm_s": comm_s, "particles": serial.state.n}
+        out = {"ms": ms, "comm_s": comm_s, "part_s": part_s, "particles": serial.state.n,
+               "t_end": fluids["this"].time}  # fmt: skip
         print("RESULT " + json.dumps(out), flush=True)
 
 
@@ -218,7 +237,8 @@ def interleaved(a) -> None:
     ms = {k: np.array(v) for k, v in r["ms"].items()}
     n = a.steps
     print(f"3D dam break, dp {a.dp} m ({r['particles']:,} particles), {n} rounds after "
-          f"{a.warmup} warm-up steps, one mpiexec -n 2 launch, one thread a rank")  # fmt: skip
+          f"{a.warmup} warm-up steps (to t = {r['t_end']:.3f} s), one mpiexec -n 2 launch, "
+          "one thread a rank")  # fmt: skip
     names = {"alone": "serial solver, one rank alone (the other asleep)",
              "pair": "serial solver on both ranks at once (the slower)",
              "this": "2 ranks x 1 thread, this tree",
@@ -236,12 +256,16 @@ def interleaved(a) -> None:
           f"speed-up is {100 * sp / ceiling:.0f} % of it")  # fmt: skip
     for k in [q for q in ("this", "other") if q in ms]:
         share = r["comm_s"][k] / (1e-3 * ms[k].sum())
+        parts = "; ".join(
+            f"{q} {1e3 * v / n:.2f} ms a step" for q, v in r["part_s"][k].items() if v is not None
+        )
         print(f"communication share of a step ({k}; slowest rank, waiting included): "
-              f"{100 * share:.1f} %")  # fmt: skip
+              f"{100 * share:.1f} %" + (f" ({parts})" if parts else ""))  # fmt: skip
     if "other" in ms:
         ratio = ms["other"] / ms["this"]
         p25, p50, p75 = np.percentile(ratio, [25, 50, 75])
-        print(f"other / this per round: {p50:.3f} (p25-p75 {p25:.3f}-{p75:.3f})")
+        print(f"other / this per round: {p50:.3f} (p25-p75 {p25:.3f}-{p75:.3f}); over all "
+              f"rounds (what a run pays): {ms['other'].sum() / ms['this'].sum():.3f}")  # fmt: skip
 
 
 @njit(cache=True)

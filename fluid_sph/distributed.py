@@ -341,11 +341,13 @@ class DistributedFluid:
         # s of comm_time spent in the halo exchange, which runs inside compute_rates (inside
         # the local solver's "search" timing, waiting for the other ranks included)
         self.halo_time = 0.0
+        self.migrate_time = 0.0  # s of comm_time in the migration (the rows replaced included)
         self._partners_key = None  # the cuts and reach _partner_mask was computed for
         self._partners = None
         # a message from _halo when an entry lay beyond the partners' bands (raised at the
         # step's shared verdict)
         self._halo_escape = None
+        self._bufs = None  # the local fields' row buffers (_row_buffers)
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
 
@@ -710,21 +712,86 @@ class DistributedFluid:
         s = self.local.state
         if owner is None:
             owner = self.decomp.owner(s.x)
-        leaving = owner != self.rank
-        n_out = int(np.count_nonzero(leaving))
+        leaving = np.flatnonzero(owner != self.rank)
         send = {}
-        if n_out:
-            for q in np.unique(owner[leaving]):
-                send[int(q)] = _subset(s, np.flatnonzero(owner == q))
+        if leaving.size:
+            to = owner[leaving]
+            for q in np.unique(to):
+                send[int(q)] = _subset(s, leaving[to == q])
         if general:
             recv = self.comm.alltoall([send.get(q) for q in range(self.size)])
         else:
             recv = self._exchange(send, _MIGRATE_TAG)
         got = [r for r in recv if r is not None]
-        if n_out or got:
-            keep = _subset(s, np.flatnonzero(~leaving))
-            self._set_local_state(_concat([keep, *got]))
-        self.comm_time += _time.perf_counter() - t0
+        if leaving.size or got:
+            self._replace_rows(leaving, _concat(got) if got else None)
+        spent = _time.perf_counter() - t0
+        self.comm_time += spent
+        self.migrate_time += spent
+
+    def _replace_rows(self, leaving: np.ndarray, arrived: ParticleState | None) -> None:
+        """Take the ``leaving`` rows (sorted indices) out of the local state and put the
+        ``arrived`` particles in, touching those rows only: arrivals fill the lowest holes,
+        further arrivals go after the last row, and holes left over are filled from the
+        last rows. Building the state anew instead (every field of every particle copied)
+        cost 10 ms a step on a rank of 128,532 particles of the 3D dam break at dp 0.01 m,
+        where the flow moves particles across a cut almost every step.
+
+        The fields are views of the first rows of buffers with spare capacity
+        (``_row_buffers``), so that arrivals need no new arrays; ``_v_pred`` moves with
+        them (zero for arrivals: it is rewritten before every evaluation).
+        """
+        s = self.local.state
+        n, n_out = s.n, leaving.size
+        n_in = 0 if arrived is None else arrived.n
+        n_new = n - n_out + n_in
+        bufs = self._row_buffers(max(n, n_new))
+        k = min(n_out, n_in)
+        fill = leaving[:k]
+        if n_out > n_in:
+            holes = leaving[n_in:]
+            low = holes[holes < n_new]  # holes to fill from the rows [n_new, n)
+            tail = np.ones(n - n_new, dtype=bool)
+            tail[holes[holes >= n_new] - n_new] = False
+            src = n_new + np.flatnonzero(tail)  # the rows past the new end that stay
+            assert src.size == low.size
+        for name, b in bufs.items():
+            if k:
+                b[fill] = (
+                    0.0 if arrived is None or name == "_v_pred" else getattr(arrived, name)[:k]
+                )
+            if n_in > n_out:
+                b[n:n_new] = 0.0 if name == "_v_pred" else getattr(arrived, name)[n_out:]
+            elif n_out > n_in:
+                b[low] = b[src]
+        for name, b in bufs.items():
+            if name != "_v_pred":
+                setattr(s, name, b[:n_new])
+        self.local._v_pred = bufs["_v_pred"][:n_new]
+
+    def _row_buffers(self, rows: int) -> dict:
+        """Buffers (name -> (capacity, ...)) whose first rows are the local state's fields
+        and ``_v_pred``, with at least ``rows`` rows. The fields stay views of them until
+        something replaces an array (the solver's sort puts the particles in cell order as
+        new arrays every ``sort_interval`` evaluations, a restore); then the rows are
+        copied back in (into the same buffers where they have room)."""
+        s = self.local.state
+        arrays = {f.name: getattr(s, f.name) for f in fields(s)}
+        arrays["_v_pred"] = self.local._v_pred
+        bufs = self._bufs
+        viewing = bufs is not None and all(
+            a.base is bufs[k] and a.ctypes.data == bufs[k].ctypes.data for k, a in arrays.items()
+        )
+        if viewing and bufs["x"].shape[0] >= rows:
+            return bufs
+        if bufs is None or bufs["x"].shape[0] < rows:
+            cap = int(1.1 * rows) + 256
+            bufs = {k: np.empty((cap,) + a.shape[1:], dtype=a.dtype) for k, a in arrays.items()}
+        for k, a in arrays.items():
+            if not (a.base is bufs[k] and a.ctypes.data == bufs[k].ctypes.data):
+                bufs[k][: s.n] = a
+        self._bufs = bufs
+        return bufs
 
     def _set_local_state(self, state: ParticleState) -> None:
         self.local.state = state

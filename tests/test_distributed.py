@@ -329,6 +329,55 @@ def test_slab_owner_and_bounds():
     assert d.bounds(0) == (-np.inf, 0.25) and d.bounds(2) == (0.5, np.inf)
 
 
+def _rows_by_pid(state):
+    from dataclasses import fields
+
+    return {
+        int(pid): tuple(np.asarray(getattr(state, f.name)[i]).tobytes() for f in fields(state))
+        for i, pid in enumerate(state.pid)
+    }
+
+
+@pytest.mark.parametrize("n_out,n_in", [(0, 5), (5, 0), (5, 5), (9, 3), (3, 9), (40, 0), (0, 400)])
+def test_migration_rows_replaced_in_place_keep_every_particle_whole(n_out, n_in):
+    """DistributedFluid._replace_rows (one process): the rows that leave go, the arrivals
+    come in, and every particle keeps all its fields, whichever of the two is larger, with
+    holes among the last rows, after the solver's sort replaced the arrays (copied back into
+    the buffers) and past the buffers' capacity (400 arrivals on 252 particles)."""
+    from mpi4py import MPI
+
+    from fluid_sph.distributed import _subset
+
+    fluid = api.build_scene("dam-break", dim=2, dp=0.05, t_end=1.0).fluid
+    dist = DistributedFluid(fluid, MPI.COMM_SELF, threads=1)
+    s = dist.state
+    n = s.n
+    rng = np.random.default_rng(n_out + 10 * n_in)
+    other = api.build_scene("dam-break", dim=2, dp=0.05, t_end=1.0).fluid.state
+    other.pid += 10_000
+    other.x += rng.uniform(0, 1e-3, other.x.shape)  # every field differs from the locals'
+    for round_ in range(2):
+        expected = _rows_by_pid(s)
+        leaving = np.sort(rng.choice(n, n_out, replace=False)) if n_out else np.zeros(0, int)
+        if n_out:
+            leaving[-1] = s.n - 1  # a hole in the last row
+        for pid in s.pid[leaving]:
+            del expected[int(pid)]
+        arrived = None
+        if n_in:
+            take = rng.choice(other.n, n_in, replace=n_in > other.n)
+            arrived = _subset(other, take)
+            arrived.pid = np.arange(n_in) + 10_000 + 1000 * round_
+            expected.update(_rows_by_pid(arrived))
+        dist._replace_rows(leaving, arrived)
+        s = dist.state
+        assert s.n == n - n_out + n_in == dist.local._v_pred.shape[0]
+        assert _rows_by_pid(s) == expected
+        assert all(getattr(s, k).flags.c_contiguous for k in ("x", "v", "rho", "kind", "pid"))
+        s.permute(rng.permutation(s.n))  # as the solver's sort: new arrays
+        n = s.n
+
+
 class _FakeComm:
     rank = 0
     size = 1000
