@@ -72,6 +72,8 @@ def worker(args) -> None:
         fluid = DistributedFluid(
             fluid, comm, threads=args.threads, boundary_weight=args.boundary_weight
         )
+    if args.start:
+        fluid.restore_state(_load_start(args.start))
     # the plain solver runs NUMBA_NUM_THREADS threads, which launch() sets to args.threads
     for _ in range(args.warmup):
         fluid.step()
@@ -137,6 +139,36 @@ def _other_distributed(tree: str):
     return mod
 
 
+def _load_start(path: str) -> dict:
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+def start_state(a) -> str | None:
+    """The checkpoint of the serial fluid at --t-start (made once, then reused): the path
+    the workers restore (None for --t-start 0, a fresh start)."""
+    if a.t_start <= 0:
+        return None
+    path = ROOT / "results" / "bench_mpi" / f"start_dp{a.dp:g}_t{a.t_start:g}.npz"
+    if path.is_file():
+        print(f"start state: {path.relative_to(ROOT)} (t = {a.t_start:g} s, made before)")
+        return str(path)
+    import fsi.api as api
+
+    fluid = api.build_scene("dam-break", dim=3, dp=a.dp, t_end=10.0).fluid
+    t0 = time.perf_counter()
+    while fluid.time < a.t_start:
+        fluid.step()
+        if fluid.step_count % 500 == 0:
+            print(f"  start state: t = {fluid.time:.4f} of {a.t_start:g} s, "
+                  f"{time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **fluid.checkpoint_state())
+    print(f"start state: {path.relative_to(ROOT)}, the serial fluid stepped to t = "
+          f"{fluid.time:.4f} s ({fluid.step_count} steps, {time.perf_counter() - t0:.0f} s)")  # fmt: skip
+    return str(path)
+
+
 def _sleep_until(req) -> None:
     """Wait for a non-blocking collective without spinning a core."""
     while not req.Test():
@@ -171,6 +203,11 @@ def interleaved_worker(args) -> None:
         other = _other_distributed(args.against)
         fluids["other"] = other.DistributedFluid(build(), comm, threads=1,
                                                  boundary_weight=args.boundary_weight)  # fmt: skip
+    if args.start:
+        d = _load_start(args.start)
+        serial.restore_state(d)
+        for f in fluids.values():
+            f.restore_state(d)
     for _ in range(args.warmup):
         serial.step()
         for f in fluids.values():
@@ -411,6 +448,8 @@ def _command(ranks: int, threads: int, mode: str, a) -> tuple[list[str], dict]:
     cmd = [str(exe), "-n", str(ranks), sys.executable, __file__, "--worker", "--mode", mode,
            "--threads", str(threads), "--dp", str(a.dp), "--steps", str(a.steps),
            "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight)]  # fmt: skip
+    if a.start:
+        cmd += ["--start", a.start]
     return cmd, dict(os.environ, NUMBA_NUM_THREADS=str(threads))
 
 
@@ -455,6 +494,11 @@ def main() -> None:
                     help="serial, both-at-once and 2-rank steps interleaved in one launch")  # fmt: skip
     ap.add_argument("--against", default=None, metavar="DIR",
                     help="with --interleaved: also another tree's distributed fluid (A/B)")  # fmt: skip
+    ap.add_argument("--t-start", type=float, default=0.0,
+                    help="start every configuration from the serial fluid at this time, s "
+                    "(made once into results/bench_mpi/, then reused): a developed flow, "
+                    "where particles cross the cuts every step")  # fmt: skip
+    ap.add_argument("--start", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--mode", default="serial", help=argparse.SUPPRESS)
     ap.add_argument("--threads", type=int, default=1, help=argparse.SUPPRESS)
@@ -471,22 +515,28 @@ def main() -> None:
         ap.error("--interleaved and --alone are two different measurements: give one")
     if a.steps < 1 or a.warmup < 1:
         ap.error(f"--steps = {a.steps}, --warmup = {a.warmup}: both must be >= 1")
+    if not (np.isfinite(a.t_start) and 0.0 <= a.t_start <= 3.0):
+        ap.error(f"--t-start = {a.t_start} is outside [0, 3] s")
     if a.worker:
         if a.mode == "interleaved":
             interleaved_worker(a)
         else:
             worker(a)
         return
+    if a.alone:
+        if a.t_start:
+            ap.error(f"--t-start = {a.t_start} is not for --alone (it starts at t = 0)")
+        alone(a)
+        return
+    a.start = start_state(a)
     if a.interleaved:
         interleaved(a)
-        return
-    if a.alone:
-        alone(a)
         return
     from fsi.dryrun import cpu_model
 
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs; load average {os.getloadavg()}")
-    print(f"3D dam break, dp {a.dp} m, {a.steps} timed steps after {a.warmup} warm-up steps")
+    print(f"3D dam break, dp {a.dp} m, {a.steps} timed steps after {a.warmup} warm-up steps"
+          + (f" from t = {a.t_start:g} s" if a.t_start else ""))  # fmt: skip
     # the configurations interleaved, --repeat times: this machine's speed drifts from
     # minute to minute, so each figure is the median of its repeats
     runs = {"s1": [], "d2": [], "s1t2": [], "pair": []}

@@ -449,24 +449,28 @@ class DistributedFluid:
         """Leap-frog of every rank's particles to k+1, the guards across ranks, migration."""
         local = self.local
         failure = None
-        owner = None
+        owned = None
         try:
             local.advance(dt, guard=False)
             local._guard_particles(local._suspects)
             if self._halo_escape is not None:
                 raise RuntimeError(self._halo_escape)
-            owner = self.decomp.owner(local.state.x)
+            # each particle's owner, the ones that leave, and whether one jumped past the
+            # partners, in one pass (numpy's searchsorted, != and the mask took 1 ms a step
+            # on a rank of 128,532 particles)
+            owned = _owners(local.state.x, self.axis, self.decomp.cuts, self.rank,
+                            self._partner_mask())  # fmt: skip
         except Exception as exc:  # noqa: BLE001 - shared with every rank, then raised
             failure = _diagnosis(exc, self.rank)
         # a particle that moved to a rank beyond the partners (a jump of more than the
         # halo's reach in one step) takes the general exchange, on every rank
-        far = owner is not None and bool(np.any(~self._partner_mask()[owner]))
+        far = owned is not None and bool(owned[2])
         # the energies and both flags in one reduction (also when a guard tripped: the
         # summary reports the energies); the diagnoses only when some rank failed
         failed, far_ranks = self._sum_energies(failure is not None, far)
         if failed:
             self._raise_if_any(failure)
-        self._migrate(owner, general=far_ranks > 0)
+        self._migrate(owned[:2] if owned is not None else None, general=far_ranks > 0)
         local._guard_step(dt)  # dt and dt0 are the same on every rank
         local._guard_energy(self.energy, self.energy0, self.external_work, self.energy_scale)
         if local.step_count % self.rebalance_interval == 0:
@@ -697,11 +701,12 @@ class DistributedFluid:
             kind=h[:, 2 * dim + 4].astype(np.int8),
         )
 
-    def _migrate(self, owner: np.ndarray | None = None, general: bool = True) -> None:
+    def _migrate(self, owned: tuple | None = None, general: bool = True) -> None:
         """Send the particles that left this rank's slab to their new owners (collective).
 
         Args:
-            owner: (n_local,) each particle's owner under the current cuts (None: computed).
+            owned: (owner (n_local,), leaving (k,)) from ``_owners``: each particle's owner
+                under the current cuts and the sorted rows that leave (None: computed).
             general: every rank to every rank (one alltoall: after the cuts moved, or when
                 some particle jumped beyond the partners); otherwise point-to-point with the
                 partners only (``_partner_mask``), the same choice on every rank.
@@ -710,9 +715,9 @@ class DistributedFluid:
 
         t0 = _time.perf_counter()
         s = self.local.state
-        if owner is None:
-            owner = self.decomp.owner(s.x)
-        leaving = np.flatnonzero(owner != self.rank)
+        if owned is None:
+            owned = _owners(s.x, self.axis, self.decomp.cuts, self.rank, self._partner_mask())
+        owner, leaving = owned[0], owned[1]
         send = {}
         if leaving.size:
             to = owner[leaving]
@@ -1030,3 +1035,38 @@ def _halo_rows(x, v, rho, p, c, m, kind, axis, lo, hi):
             rows[r, 2 * dim + 4] = kind[i]
             r += 1
     return rows
+
+
+@numba.njit(cache=True)
+def _owners(x, axis, cuts, rank, partners):
+    """Each row's owner under the cuts, the rows that leave this rank, and whether one goes
+    to a rank that is no partner, in one pass: (owner (n,) int64, leaving (k,) int64 in
+    increasing order, far bool). The owner of coordinate a is the number of cuts <= a, as
+    :meth:`SlabDecomposition.owner` (searchsorted, side "right")."""
+    n = x.shape[0]
+    nc = cuts.shape[0]
+    owner = np.empty(n, dtype=np.int64)
+    k = 0
+    far = False
+    for i in range(n):
+        a = x[i, axis]
+        lo = 0
+        hi = nc
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if cuts[mid] <= a:
+                lo = mid + 1
+            else:
+                hi = mid
+        owner[i] = lo
+        if lo != rank:
+            k += 1
+            if not partners[lo]:
+                far = True
+    leaving = np.empty(k, dtype=np.int64)
+    k = 0
+    for i in range(n):
+        if owner[i] != rank:
+            leaving[k] = i
+            k += 1
+    return owner, leaving, far

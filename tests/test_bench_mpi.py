@@ -36,3 +36,7 @@ def test_bad_input_is_refused(tmp_path):
     assert r.returncode == 2 and "two different measurements" in r.stderr
     r = _run("--steps", "0")
     assert r.returncode == 2 and "--steps = 0" in r.stderr
+    r = _run("--t-start", "-1")
+    assert r.returncode == 2 and "--t-start = -1.0 is outside [0, 3] s" in r.stderr
+    r = _run("--alone", "--t-start", "0.1")
+    assert r.returncode == 2 and "is not for --alone" in r.stderr

@@ -329,6 +329,30 @@ def test_slab_owner_and_bounds():
     assert d.bounds(0) == (-np.inf, 0.25) and d.bounds(2) == (0.5, np.inf)
 
 
+@pytest.mark.parametrize("n_cuts,rank", [(0, 0), (1, 0), (1, 1), (3, 1), (5, 4)])
+def test_owners_in_one_pass_are_the_slabs_owners(n_cuts, rank):
+    """distributed._owners gives SlabDecomposition.owner's ranks (coordinates on the cuts
+    included), the rows that leave in increasing order, and the far flag exactly when one
+    goes to a rank outside the partner mask."""
+    from fluid_sph.distributed import _owners
+
+    rng = np.random.default_rng(n_cuts + rank)
+    cuts = np.sort(rng.uniform(0.1, 0.9, n_cuts))
+    x = rng.uniform(0.0, 1.0, (2000, 3))
+    x[:n_cuts, 1] = cuts  # on a cut: the slab above it
+    dec = SlabDecomposition(1, cuts)
+    ref = dec.owner(x)
+    partners = np.abs(np.arange(n_cuts + 1) - rank) <= 1
+    owner, leaving, far = _owners(x, 1, cuts, rank, partners)
+    assert np.array_equal(owner, ref)
+    assert np.array_equal(leaving, np.flatnonzero(ref != rank))
+    assert far == bool(np.any(~partners[ref]))
+    if n_cuts >= 3:
+        assert far  # some rows lie two or more slabs away
+    only_near = np.flatnonzero(partners[ref])
+    assert not _owners(x[only_near], 1, cuts, rank, partners)[2]
+
+
 def _rows_by_pid(state):
     from dataclasses import fields
 
