@@ -33,10 +33,14 @@ then the distributed fluid; with ``--against DIR`` also the distributed fluid of
 tree's ``fluid_sph/distributed.py`` (run with this tree's solver, so only the decomposition's
 code differs), which gives an A/B of that module.
 
+With ``--t-start T`` every configuration starts from the serial fluid at time T (a
+checkpoint made once under ``results/bench_mpi/`` and reused): in a developed flow,
+particles cross the cuts every step, which a fresh start's first steps do not show.
+
 Usage::
 
-    .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3]
-    .venv/bin/python benchmarks/bench_mpi.py --interleaved [--against DIR] [--dp 0.01] [--steps 60]
+    .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3] [--t-start 0.2]
+    .venv/bin/python benchmarks/bench_mpi.py --interleaved [--against DIR] [--dp 0.01] [--steps 60] [--t-start 0.2]
     .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile]
 
 Run it on an otherwise idle machine: the figures are ratios measured in one run.
