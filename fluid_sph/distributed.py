@@ -895,6 +895,9 @@ class DistributedFluid:
             "rebalance_threshold": self.rebalance_threshold,
             "halo_particles_mean_per_rank": halo_mean,
             "communication_time_s_max_rank": comm_max,
+            # of which (each the slowest rank's): the halo exchange and the migration
+            "halo_time_s_max_rank": self.allreduce_max(self.halo_time),
+            "migration_time_s_max_rank": self.allreduce_max(self.migrate_time),
         }
 
 

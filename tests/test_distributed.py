@@ -136,6 +136,11 @@ def test_migration_loses_and_duplicates_nothing():
     assert moved > 0
     assert dist.rebalances > 0
     assert not np.allclose(dist.decomp.cuts, cuts0)
+    # the summary splits the communication time: the halo and the migration are parts of it
+    summ = dist.summary()
+    comm = summ["communication_time_s_max_rank"]
+    assert 0 < summ["halo_time_s_max_rank"] <= comm
+    assert 0 < summ["migration_time_s_max_rank"] <= comm
 
 
 @pytest.mark.mpi
