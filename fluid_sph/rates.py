@@ -73,6 +73,17 @@ Implementation (for speed; the physics is that of the plain gather loop in
    ``tests/test_rates_consistency.py`` checks the result against a plain all-pairs
    reference to 1e-9 relative.
 
+6. Dry walls are passed over. A wall pairs only with fluid entries (wall-wall pairs are
+   skipped), so a wall with no fluid entry in the rows it would scan has no pair, and its
+   sums stay zero. A prefix count of the fluid entries in cell order (``_fluid_prefix``)
+   answers that per row in O(1): per cell of walls (``_dry_cell``, 3D) and per wall. The
+   result is the same bit for bit. In a tank most walls are dry: the 3D dam break at dp
+   0.01 m has 135,516 wall particles, 14,761 of them within a support of the water at the
+   start. There the solver's rates took 58.3 ms against 70.8 ms on one thread, and 34.9
+   against 40.8 ms on two, once the threads' tiles were weighed with dry walls at a
+   fiftieth (``_colour_bounds``). ``benchmarks/bench_ab.py --scene dam-break --set dim=3
+   --set dp=0.01``: 1.114 (AMD EPYC; README).
+
 A degenerate input (two particles at the same position, rho = 0) gives inf/NaN in the rates,
 which the solver's guards report, rather than a ZeroDivisionError.
 """
@@ -543,7 +554,7 @@ def split_by_load(load, parts):
 
 @njit(cache=True, error_model="numpy", fastmath=_FM)
 def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, active, dim,
-                cell_start, origin, cell, counts, reach, s2, pc):  # fmt: skip
+                cell_start, origin, cell, counts, reach, s2, pc, FC):  # fmt: skip
     """The pair sums of tiles [t0, t1) of the colour (p_out, p_in) of _pairs_loop: one
     thread's share, compiled as a function of its own, not in the parallel loop's body,
     whose parfor passes then cost more compile time (``bench_compile.py --alone
@@ -555,7 +566,13 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
     _search_s2): the distance test is simd.mask8's own IR (no flags), _scan8, _search_s2
     and _gap are functions of their own (LLVM keeps their flags when it inlines them), and
     what is left here (cell coordinates, one row test against s2 of gaps already shortened
-    by eps) can change by an ulp at most, far below eps."""
+    by eps) can change by an ulp at most, far below eps.
+
+    FC: (n + 1,) the fluid entries before each entry (``_fluid_prefix``): a wall whose
+    half-shell rows hold no fluid entry pairs with nothing (wall-wall pairs are skipped),
+    so it is passed over without its scan, the same sums bit for bit. In a tank most walls
+    are such dry walls: the 3D dam break at dp 0.01 m has 135,516 wall particles, 14,761 of
+    them within a support of the water at the start."""
     literally(kernel)
     inv = 1.0 / cell
     eps = 1e-7 * cell
@@ -591,71 +608,146 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
         for zr in range(za, zb):
             for yr in range(ya, yb):
                 row = nx * (yr + ny * zr)
-                for i in range(cell_start[row], cell_start[row + nx]):
-                    xi = R[_NR * i]  # float64, from the record (X, Y, Z are float32)
-                    yi = R[_NR * i + 1]
-                    zi = R[_NR * i + 2]
-                    fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
-                    x0 = max(cx - reach, 0)
-                    x1 = min(cx + reach, nx - 1)
-                    # the half-shell rows: their ranges first, then the scan
-                    nr = 0
-                    total = uint64(0)
-                    for dz in range(0, nz_reach + 1):
-                        z = cz + dz
-                        if z >= nzc:
-                            continue
-                        # distance from x_i to the plane of cells z (0 for its own)
-                        tz = _gap(dz, z, fz, cell, eps)
-                        for dy in range(-reach if dz > 0 else 0, reach + 1):
-                            y = cy + dy
-                            if y < 0 or y >= ny:
+                for cxc in range(nx):
+                    ca = cell_start[row + cxc]
+                    cb = cell_start[row + cxc + 1]
+                    if ca == cb:
+                        continue
+                    if FC[cb] == FC[ca] and _dry_cell(
+                        FC, cell_start, cxc, yr, zr, ca, nx, ny, nzc, reach, nz_reach
+                    ):
+                        continue  # walls only, and no fluid entry in any row they scan
+                    for i in range(ca, cb):
+                        xi = R[_NR * i]  # float64, from the record (X, Y, Z are float32)
+                        yi = R[_NR * i + 1]
+                        zi = R[_NR * i + 2]
+                        fx, fy, fz, cx, cy, cz = _cell_of(xi, yi, zi, origin, inv, counts, dim)
+                        x0 = max(cx - reach, 0)
+                        x1 = min(cx + reach, nx - 1)
+                        # the half-shell rows: their ranges first, then the scan
+                        nr = 0
+                        total = uint64(0)
+                        for dz in range(0, nz_reach + 1):
+                            z = cz + dz
+                            if z >= nzc:
                                 continue
-                            ty = _gap(dy, y, fy, cell, eps)
-                            if ty * ty + tz * tz >= s2:  # the row is beyond the support
+                            # distance from x_i to the plane of cells z (0 for its own)
+                            tz = _gap(dz, z, fz, cell, eps)
+                            for dy in range(-reach if dz > 0 else 0, reach + 1):
+                                y = cy + dy
+                                if y < 0 or y >= ny:
+                                    continue
+                                ty = _gap(dy, y, fy, cell, eps)
+                                if ty * ty + tz * tz >= s2:  # the row is beyond the support
+                                    continue
+                                base = nx * (y + ny * z)
+                                lo = uint64(cell_start[base + x0])
+                                hi = uint64(cell_start[base + x1 + 1])
+                                if dy == 0 and dz == 0:  # own row: the entries after i
+                                    lo = uint64(i + 1)
+                                if hi > lo:
+                                    row_lo[nr] = lo
+                                    row_hi[nr] = hi
+                                    nr += 1
+                                    total += hi - lo
+                        wall_i = not FL[i]
+                        if wall_i:  # a dry wall: no fluid entry in its rows, no pair
+                            nf = 0
+                            for r in range(nr):
+                                nf += FC[row_hi[r]] - FC[row_lo[r]]
+                            if nf == 0:
                                 continue
-                            base = nx * (y + ny * z)
-                            lo = uint64(cell_start[base + x0])
-                            hi = uint64(cell_start[base + x1 + 1])
-                            if dy == 0 and dz == 0:  # own row: the entries after i
-                                lo = uint64(i + 1)
-                            if hi > lo:
-                                row_lo[nr] = lo
-                                row_hi[nr] = hi
-                                nr += 1
-                                total += hi - lo
-                    if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
-                        cap = 2 * total + 75
-                        buf = np.empty(cap + 8, dtype=np.uint64)
-                        G = np.empty((_NR, cap))
-                        T = np.empty((_NA, cap))
-                    wall_i = not FL[i]
-                    passive = not active[i]
-                    m = uint64(0)
-                    xf = np.float32(xi)  # as _pack rounds X, Y, Z
-                    yf = np.float32(yi)
-                    zf = np.float32(zi)
-                    for r in range(nr):
-                        m = _scan8(
-                        X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
-                        _NO_SELF, xf, yf, zf, s2f, buf, m,
-                    )  # fmt: skip
-                    # the kernel id a constant: one compiled loop per kernel (_pair)
-                    ax, ay, az, dr, den = _pair_terms(kernel, R, buf, m, i, pc, G, T)
-                    A[i, 0] += ax
-                    A[i, 1] += ay
-                    A[i, 2] += az
-                    A[i, 3] += dr
-                    A[i, 4] += 0.5 * den
-                    _scatter(A, buf, m, T, R[_NR * i + _M], w)
+                        if total + uint64(4) > uint64(cap):  # gather4 writes 4 at a time
+                            cap = 2 * total + 75
+                            buf = np.empty(cap + 8, dtype=np.uint64)
+                            G = np.empty((_NR, cap))
+                            T = np.empty((_NA, cap))
+                        passive = not active[i]
+                        m = uint64(0)
+                        xf = np.float32(xi)  # as _pack rounds X, Y, Z
+                        yf = np.float32(yi)
+                        zf = np.float32(zi)
+                        for r in range(nr):
+                            m = _scan8(
+                            X, Y, Z, FL, wall_i, active, passive, row_lo[r], row_hi[r],
+                            _NO_SELF, xf, yf, zf, s2f, buf, m,
+                        )  # fmt: skip
+                        # the kernel id a constant: one compiled loop per kernel (_pair)
+                        ax, ay, az, dr, den = _pair_terms(kernel, R, buf, m, i, pc, G, T)
+                        A[i, 0] += ax
+                        A[i, 1] += ay
+                        A[i, 2] += az
+                        A[i, 3] += dr
+                        A[i, 4] += 0.5 * den
+                        _scatter(A, buf, m, T, R[_NR * i + _M], w)
 
 
 @njit(cache=True)
-def _colour_bounds(cell_start, counts, reach, dim, parts):
+def _dry_cell(FC, cell_start, cx, cy, cz, ca, nx, ny, nzc, reach, nz_reach):
+    """True when no fluid entry lies in the half-shell rows of cell (cx, cy, cz) whose
+    entries start at ca: rows dz in [0, reach], dy in [-reach, reach] (dy >= 0 in its own
+    plane), x within reach, the own row from the cell's first entry. A superset of the
+    rows each entry of the cell scans (_tiles_sums), so a cell of walls with no fluid there
+    holds only walls that pair with nothing."""
+    x0 = max(cx - reach, 0)
+    x1 = min(cx + reach, nx - 1)
+    for dz in range(0, nz_reach + 1):
+        z = cz + dz
+        if z >= nzc:
+            continue
+        for dy in range(-reach if dz > 0 else 0, reach + 1):
+            y = cy + dy
+            if y < 0 or y >= ny:
+                continue
+            base = nx * (y + ny * z)
+            lo = ca if dy == 0 and dz == 0 else cell_start[base + x0]
+            if FC[cell_start[base + x1 + 1]] > FC[lo]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _dry_rows(FC, cell_start, cx, cy, cz, nx, ny, nzc, reach, nz_reach):
+    """True when no fluid entry lies in the full shell of rows around cell (cx, cy, cz)
+    (dz, dy in [-reach, reach], x within reach): the rows the gather form scans, a
+    superset of those within the support."""
+    x0 = max(cx - reach, 0)
+    x1 = min(cx + reach, nx - 1)
+    for dz in range(-nz_reach, nz_reach + 1):
+        z = cz + dz
+        if z < 0 or z >= nzc:
+            continue
+        for dy in range(-reach, reach + 1):
+            y = cy + dy
+            if y < 0 or y >= ny:
+                continue
+            base = nx * (y + ny * z)
+            if FC[cell_start[base + x1 + 1]] > FC[cell_start[base + x0]]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _fluid_prefix(FL, n):
+    """(n + 1,) int64: the fluid entries among the first q packed entries, q = 0..n."""
+    FC = np.empty(n + 1, dtype=np.int64)
+    k = 0
+    for q in range(n):
+        FC[q] = k
+        if FL[q]:
+            k += 1
+    FC[n] = k
+    return FC
+
+
+@njit(cache=True)
+def _colour_bounds(cell_start, counts, reach, dim, parts, FC):
     """The colours of _pairs_loop and each thread's tiles in each: returns (shape, bounds),
     shape (colours, 4) int64 rows (p_out, p_in, ni, c_inner) (the colour's parities, its
     tiles along the inner axis and the inner axis' colours), bounds (colours, parts + 1)
-    the tile ranges of :func:`split_by_load` by the tiles' entry counts."""
+    the tile ranges of :func:`split_by_load` by the tiles' loads: their entries, the walls
+    of rows with no fluid entry within ``reach`` rows (dry walls, passed over in
+    _tiles_sums) at a fiftieth of the others. FC: the fluid prefix (``_fluid_prefix``)."""
     nx, ny, nzc = counts[0], counts[1], counts[2]
     # tiles of `reach` cell layers: outer axis z (3D) or y (2D), 2 colours; inner axis y
     # (3D only), 3 colours
@@ -667,12 +759,26 @@ def _colour_bounds(cell_start, counts, reach, dim, parts):
         n_outer = (ny + reach - 1) // reach
         n_inner = 1
         c_inner = 1
-    # entries in each row of cells (z, y): the tiles' loads
-    row_n = np.empty((nzc, ny))
+    # the fluid and wall entries in each row of cells (z, y), then the tiles' loads
+    row_f = np.empty((nzc, ny))
+    row_w = np.empty((nzc, ny))
     for zr in range(nzc):
         for yr in range(ny):
             row = nx * (yr + ny * zr)
-            row_n[zr, yr] = cell_start[row + nx] - cell_start[row]
+            a = cell_start[row]
+            b = cell_start[row + nx]
+            row_f[zr, yr] = FC[b] - FC[a]
+            row_w[zr, yr] = (b - a) - row_f[zr, yr]
+    rz = reach if dim == 3 else 0
+    row_n = np.empty((nzc, ny))
+    for zr in range(nzc):
+        for yr in range(ny):
+            wet = False
+            for z in range(max(zr - rz, 0), min(zr + rz + 1, nzc)):
+                for y in range(max(yr - reach, 0), min(yr + reach + 1, ny)):
+                    if row_f[z, y] > 0:
+                        wet = True
+            row_n[zr, yr] = row_f[zr, yr] + row_w[zr, yr] * (1.0 if wet else 0.02)
     shape = np.empty((2 * c_inner, 4), dtype=np.int64)
     bounds = np.empty((2 * c_inner, parts + 1), dtype=np.int64)
     for colour in range(2 * c_inner):
@@ -714,7 +820,8 @@ def _pairs_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell
     1.2-1.3 times faster on two threads than on one."""
     # the colours' tile shapes and the threads' tile ranges (serial, a function of its own:
     # outside the parallel loop's function they cost it no compile time)
-    shape, bounds = _colour_bounds(cell_start, counts, reach, dim, parts)
+    FC = _fluid_prefix(FL, cell_start[-1])  # the dry walls' test in _tiles_sums
+    shape, bounds = _colour_bounds(cell_start, counts, reach, dim, parts, FC)
     for colour in range(shape.shape[0]):
         p_out = shape[colour, 0]
         p_in = shape[colour, 1]
@@ -723,7 +830,7 @@ def _pairs_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell
         for k in prange(parts):
             _tiles_sums(kernel, bounds[colour, k], bounds[colour, k + 1], p_out, p_in, ni,
                         c_inner, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cell,
-                        counts, reach, s2, pc)  # fmt: skip
+                        counts, reach, s2, pc, FC)  # fmt: skip
 
 
 @njit(inline="always")
@@ -738,6 +845,7 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
     nz_reach = reach if dim == 3 else 0
     nx, ny, nzc = counts[0], counts[1], counts[2]
     s2f = _search_s2(origin, cell, counts, s2)
+    FC = _fluid_prefix(FL, cell_start[-1])  # the dry walls' test
     for c in prange(_NCHUNK):
         buf = np.empty(n + 8, dtype=np.uint64)  # neighbour indices of one particle
         for i in range((n * c) // _NCHUNK, (n * (c + 1)) // _NCHUNK):
@@ -750,6 +858,10 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
             x0 = max(cx - reach, 0)
             x1 = min(cx + reach, nx - 1)
             wall_i = not FL[i]
+            if wall_i and _dry_rows(FC, cell_start, cx, cy, cz, nx, ny, nzc, reach, nz_reach):
+                for k in range(_NA):  # a dry wall: the sums of no pair (_tiles_sums)
+                    A[i, k] = 0.0
+                continue
             xf = np.float32(xi)
             yf = np.float32(yi)
             zf = np.float32(zi)
