@@ -67,12 +67,12 @@ from .state import ParticleState
 
 #: a boundary particle's cost in the balance against a fluid particle's (measured with
 #: ``benchmarks/bench_mpi.py --boundary-weight``: see the README's distributed runs). 0.45
-#: until the 3D pair loop inlined its pair terms, which made a fluid particle's pairs
-#: cheaper relative to a wall particle's; then (AMD EPYC, the 3D dam break at dp 0.01 m,
-#: compute of rank 0 / rank 1 in ms a step): 0.45 47.0 / 43.1 and 42.0 / 37.8, 0.4 39.9 /
-#: 38.3, 0.375 (the same cut as 0.4: the histogram's bins) 42.9 / 40.2 and 44.5 / 43.1, 0.35
-#: 45.4 / 45.1 and 38.7 / 40.5, 0.3 40.4 / 41.9
-BOUNDARY_WEIGHT = 0.35
+#: until the 3D pair loop inlined its pair terms, then 0.35 (AMD EPYC, the 3D dam break at
+#: dp 0.01 m, compute of rank 0 / rank 1 in ms a step: 0.45 47.0 / 43.1, 0.35 45.4 / 45.1).
+#: Since the rates pass over dry walls (``rates._dry_cell``), a wall far from the water
+#: costs almost nothing: from t = 0.2 s (``--t-start 0.2 --repeat 1``) 0.35 gave 38.0 /
+#: 27.5, 0.2 40.2 / 32.9, 0.1 35.1 / 35.4
+BOUNDARY_WEIGHT = 0.1
 
 __all__ = [
     "HaloBatch",
