@@ -34,8 +34,9 @@ tree's ``fluid_sph/distributed.py`` (run with this tree's solver, so only the de
 code differs), which gives an A/B of that module.
 
 With ``--t-start T`` every configuration starts from the serial fluid at time T (a
-checkpoint made once under ``results/bench_mpi/`` and reused): in a developed flow,
-particles cross the cuts every step, which a fresh start's first steps do not show.
+checkpoint made once under ``results/bench_mpi/`` and reused, named by dp and T only:
+delete it after a change to the scene or the fluid): in a developed flow, particles cross
+the cuts every step, which a fresh start's first steps do not show.
 
 Usage::
 
@@ -128,9 +129,7 @@ def _other_distributed(tree: str):
     import shutil
     import tempfile
 
-    path = pathlib.Path(tree).resolve() / "fluid_sph" / "distributed.py"
-    if not path.is_file():
-        raise SystemExit(f"bench_mpi: --against {tree!r} holds no fluid_sph/distributed.py")
+    path = _other_file(tree)
     # a copy, so that Numba caches its functions beside the copy: entries cached under this
     # module name beside the other tree's file would break that tree's own imports
     copy = pathlib.Path(tempfile.mkdtemp(prefix="bench_mpi_other_")) / "distributed_other.py"
@@ -141,6 +140,14 @@ def _other_distributed(tree: str):
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
     return mod
+
+
+def _other_file(tree: str) -> pathlib.Path:
+    """The other tree's fluid_sph/distributed.py, or a stop with a message."""
+    path = pathlib.Path(tree).resolve() / "fluid_sph" / "distributed.py"
+    if not path.is_file():
+        raise SystemExit(f"bench_mpi: --against {tree!r} holds no fluid_sph/distributed.py")
+    return path
 
 
 def _load_start(path: str) -> dict:
@@ -269,11 +276,7 @@ def interleaved(a) -> None:
     print(f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs; load average {os.getloadavg()}")
     cmd, env = _command(2, 1, "interleaved", a)
     if a.against:
-        if not (pathlib.Path(a.against) / "fluid_sph" / "distributed.py").is_file():
-            raise SystemExit(
-                f"bench_mpi: --against {a.against!r} holds no fluid_sph/distributed.py"
-            )
-        cmd += ["--against", str(pathlib.Path(a.against).resolve())]
+        cmd += ["--against", str(_other_file(a.against).parents[1])]
     r = _result(cmd, *_run(cmd, env))
     ms = {k: np.array(v) for k, v in r["ms"].items()}
     n = a.steps

@@ -69,7 +69,7 @@ from .state import ParticleState
 #: ``benchmarks/bench_mpi.py --boundary-weight``: see the README's distributed runs). 0.45
 #: until the 3D pair loop inlined its pair terms, then 0.35 (AMD EPYC, the 3D dam break at
 #: dp 0.01 m, compute of rank 0 / rank 1 in ms a step: 0.45 47.0 / 43.1, 0.35 45.4 / 45.1).
-#: Since the rates pass over dry walls (``rates._dry_cell``), a wall far from the water
+#: Since the rates pass over dry walls (``rates._dry``), a wall far from the water
 #: costs almost nothing: from t = 0.2 s (``--t-start 0.2 --repeat 1``) 0.35 gave 38.0 /
 #: 27.5, 0.2 40.2 / 32.9, 0.1 35.1 / 35.4
 BOUNDARY_WEIGHT = 0.1

@@ -76,13 +76,14 @@ Implementation (for speed; the physics is that of the plain gather loop in
 6. Dry walls are passed over. A wall pairs only with fluid entries (wall-wall pairs are
    skipped), so a wall with no fluid entry in the rows it would scan has no pair, and its
    sums stay zero. A prefix count of the fluid entries in cell order (``_fluid_prefix``)
-   answers that per row in O(1): per cell of walls (``_dry_cell``, 3D) and per wall. The
+   answers that per row in O(1): per cell of walls (``_dry``, 3D) and per wall. The
    result is the same bit for bit. In a tank most walls are dry: the 3D dam break at dp
-   0.01 m has 135,516 wall particles, 14,761 of them within a support of the water at the
-   start. There the solver's rates took 58.3 ms against 70.8 ms on one thread, and 34.9
-   against 40.8 ms on two, once the threads' tiles were weighed with dry walls at a
-   fiftieth (``_colour_bounds``). ``benchmarks/bench_ab.py --scene dam-break --set dim=3
-   --set dp=0.01``: 1.114 (AMD EPYC; README).
+   0.01 m has 135,516 wall particles, 14,737 of them within a support of the water at the
+   start. The threads' tiles weigh dry walls at a fiftieth (``_colour_bounds``).
+   ``benchmarks/bench_ab.py --scene dam-break --set dim=3 --set dp=0.01``: 1.114 on two
+   threads, 1.234 on one at dp 0.012; ``benchmarks/bench_dry_walls.py``: the rates with
+   every wall over those without the dry walls 1.36 / 1.62 on 1 / 2 threads, 1.64 / 1.96
+   before (AMD EPYC; README).
 
 A degenerate input (two particles at the same position, rho = 0) gives inf/NaN in the rates,
 which the solver's guards report, rather than a ZeroDivisionError.
@@ -571,7 +572,7 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
     FC: (n + 1,) the fluid entries before each entry (``_fluid_prefix``): a wall whose
     half-shell rows hold no fluid entry pairs with nothing (wall-wall pairs are skipped),
     so it is passed over without its scan, the same sums bit for bit. In a tank most walls
-    are such dry walls: the 3D dam break at dp 0.01 m has 135,516 wall particles, 14,761 of
+    are such dry walls: the 3D dam break at dp 0.01 m has 135,516 wall particles, 14,737 of
     them within a support of the water at the start."""
     literally(kernel)
     inv = 1.0 / cell
@@ -613,8 +614,8 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
                     cb = cell_start[row + cxc + 1]
                     if ca == cb:
                         continue
-                    if FC[cb] == FC[ca] and _dry_cell(
-                        FC, cell_start, cxc, yr, zr, ca, nx, ny, nzc, reach, nz_reach
+                    if FC[cb] == FC[ca] and _dry(
+                        FC, cell_start, cxc, yr, zr, ca, nx, ny, nzc, reach, nz_reach, True
                     ):
                         continue  # walls only, and no fluid entry in any row they scan
                     for i in range(ca, cb):
@@ -683,46 +684,25 @@ def _tiles_sums(kernel, t0, t1, p_out, p_in, ni, c_inner, X, Y, Z, FL, R, A, act
 
 
 @njit(cache=True)
-def _dry_cell(FC, cell_start, cx, cy, cz, ca, nx, ny, nzc, reach, nz_reach):
-    """True when no fluid entry lies in the half-shell rows of cell (cx, cy, cz) whose
-    entries start at ca: rows dz in [0, reach], dy in [-reach, reach] (dy >= 0 in its own
-    plane), x within reach, the own row from the cell's first entry. A superset of the
-    rows each entry of the cell scans (_tiles_sums), so a cell of walls with no fluid there
-    holds only walls that pair with nothing."""
+def _dry(FC, cell_start, cx, cy, cz, own_lo, nx, ny, nzc, reach, nz_reach, half):
+    """True when no fluid entry lies in the rows of cells around cell (cx, cy, cz), x within
+    reach: with ``half`` the half shell of _tiles_sums (dz in [0, reach], dy >= 0 in its own
+    plane, its own row from entry own_lo on), else the full shell of the gather form (dz,
+    dy in [-reach, reach]). Each is a superset of the rows an entry of that cell scans (the
+    scans also skip rows beyond the support), so a wall there pairs with nothing."""
     x0 = max(cx - reach, 0)
     x1 = min(cx + reach, nx - 1)
-    for dz in range(0, nz_reach + 1):
-        z = cz + dz
-        if z >= nzc:
-            continue
-        for dy in range(-reach if dz > 0 else 0, reach + 1):
-            y = cy + dy
-            if y < 0 or y >= ny:
-                continue
-            base = nx * (y + ny * z)
-            lo = ca if dy == 0 and dz == 0 else cell_start[base + x0]
-            if FC[cell_start[base + x1 + 1]] > FC[lo]:
-                return False
-    return True
-
-
-@njit(cache=True)
-def _dry_rows(FC, cell_start, cx, cy, cz, nx, ny, nzc, reach, nz_reach):
-    """True when no fluid entry lies in the full shell of rows around cell (cx, cy, cz)
-    (dz, dy in [-reach, reach], x within reach): the rows the gather form scans, a
-    superset of those within the support."""
-    x0 = max(cx - reach, 0)
-    x1 = min(cx + reach, nx - 1)
-    for dz in range(-nz_reach, nz_reach + 1):
+    for dz in range(0 if half else -nz_reach, nz_reach + 1):
         z = cz + dz
         if z < 0 or z >= nzc:
             continue
-        for dy in range(-reach, reach + 1):
+        for dy in range(0 if half and dz == 0 else -reach, reach + 1):
             y = cy + dy
             if y < 0 or y >= ny:
                 continue
             base = nx * (y + ny * z)
-            if FC[cell_start[base + x1 + 1]] > FC[cell_start[base + x0]]:
+            lo = own_lo if half and dy == 0 and dz == 0 else cell_start[base + x0]
+            if FC[cell_start[base + x1 + 1]] > FC[lo]:
                 return False
     return True
 
@@ -858,7 +838,7 @@ def _gather_loop(kernel, X, Y, Z, FL, R, A, active, dim, cell_start, origin, cel
             x0 = max(cx - reach, 0)
             x1 = min(cx + reach, nx - 1)
             wall_i = not FL[i]
-            if wall_i and _dry_rows(FC, cell_start, cx, cy, cz, nx, ny, nzc, reach, nz_reach):
+            if wall_i and _dry(FC, cell_start, cx, cy, cz, 0, nx, ny, nzc, reach, nz_reach, False):
                 for k in range(_NA):  # a dry wall: the sums of no pair (_tiles_sums)
                     A[i, k] = 0.0
                 continue
