@@ -455,9 +455,9 @@ class DistributedFluid:
             local._guard_particles(local._suspects)
             if self._halo_escape is not None:
                 raise RuntimeError(self._halo_escape)
-            # each particle's owner, the ones that leave, and whether one jumped past the
-            # partners, in one pass (numpy's searchsorted, != and the mask took 1 ms a step
-            # on a rank of 128,532 particles)
+            # the rows that leave, their owners, and whether one jumped past the partners,
+            # in one pass (numpy's searchsorted, != and the mask took 1 ms a step on a
+            # rank of 128,532 particles; an owner for every row, 0.55 ms)
             owned = _owners(local.state.x, self.axis, self.decomp.cuts, self.rank,
                             self._partner_mask())  # fmt: skip
         except Exception as exc:  # noqa: BLE001 - shared with every rank, then raised
@@ -657,7 +657,12 @@ class DistributedFluid:
         w, e = self._reach()
         dim = x.shape[1]
         lo_me, hi_me = self.decomp.bounds(self.rank)
-        a_min, a_max = _axis_range(x, self.axis)
+        mask = self._partner_mask()
+        peers = [q for q in range(self.size) if mask[q] and q != self.rank]
+        bands = np.array([self.decomp.bounds(q) for q in peers]).reshape(-1, 2)
+        x = np.ascontiguousarray(x)
+        # the entries' range and every partner's rows in one pass over x
+        a_min, a_max, counts, rows = _halo_select(x, self.axis, bands[:, 0] - w, bands[:, 1] + w)
         if x.shape[0] and (a_min < lo_me - e or a_max >= hi_me + e) and self._halo_escape is None:
             # an entry beyond the partners' bands: its pairs with non-partners are lost.
             # Stopped on every rank at this step's shared verdict (advance), not here
@@ -667,46 +672,47 @@ class DistributedFluid:
                 f"[{lo_me:.6g}, {hi_me:.6g}) m by more than {e:.4g} m: the halo exchange "
                 "with the neighbouring slabs would miss its pairs"
             )
-        mask = self._partner_mask()
-        x = np.ascontiguousarray(x)
-        v = np.ascontiguousarray(v)
-        send = {}
-        for q in range(self.size):
-            if q == self.rank or not mask[q]:
-                continue
-            lo, hi = self.decomp.bounds(q)
-            send[q] = _halo_rows(
-                x, v, np.ascontiguousarray(rho), np.ascontiguousarray(p),
-                np.ascontiguousarray(c), np.ascontiguousarray(m),
-                np.ascontiguousarray(kind, dtype=np.int8), self.axis, lo - w, hi + w,
-            )  # fmt: skip
-        recv = self._exchange(send, _HALO_TAG)
-        got = [r for r in recv if r is not None and r.shape[0]]
+        fields_in = (
+            x, np.ascontiguousarray(v), np.ascontiguousarray(rho), np.ascontiguousarray(p),
+            np.ascontiguousarray(c), np.ascontiguousarray(m),
+            np.ascontiguousarray(kind, dtype=np.int8),
+        )  # fmt: skip
+        send = [_halo_pack(rows[b, : counts[b]], *fields_in) for b in range(len(peers))]
+        # raw float64 buffers (no pickling): sent first, each partner's size taken by a probe
+        from mpi4py import MPI
+
+        reqs = [
+            self.comm.Isend(buf, dest=q, tag=_HALO_TAG) for q, buf in zip(peers, send, strict=True)
+        ]
+        got = []
+        status = MPI.Status()
+        for q in peers:
+            self.comm.Probe(source=q, tag=_HALO_TAG, status=status)
+            buf = np.empty(status.Get_count(MPI.DOUBLE))
+            self.comm.Recv(buf, source=q, tag=_HALO_TAG)
+            if buf.size:
+                got.append(_halo_fields(buf, dim))
+        MPI.Request.Waitall(reqs)
         spent = _time.perf_counter() - t0
         self.comm_time += spent
         self.halo_time += spent
-        self.halo_last = sum(r.shape[0] for r in got)
+        self.halo_last = sum(g[0].shape[0] for g in got)
         self.halo_received += self.halo_last
         self.halo_evaluations += 1
         if not got:
             return None
-        h = got[0] if len(got) == 1 else np.concatenate(got)
-        return HaloBatch(
-            x=np.ascontiguousarray(h[:, :dim]),
-            v=np.ascontiguousarray(h[:, dim : 2 * dim]),
-            rho=np.ascontiguousarray(h[:, 2 * dim]),
-            p=np.ascontiguousarray(h[:, 2 * dim + 1]),
-            c=np.ascontiguousarray(h[:, 2 * dim + 2]),
-            m=np.ascontiguousarray(h[:, 2 * dim + 3]),
-            kind=h[:, 2 * dim + 4].astype(np.int8),
-        )
+        if len(got) == 1:
+            parts = got[0]
+        else:
+            parts = [np.concatenate([g[j] for g in got]) for j in range(7)]
+        return HaloBatch(*parts)
 
     def _migrate(self, owned: tuple | None = None, general: bool = True) -> None:
         """Send the particles that left this rank's slab to their new owners (collective).
 
         Args:
-            owned: (owner (n_local,), leaving (k,)) from ``_owners``: each particle's owner
-                under the current cuts and the sorted rows that leave (None: computed).
+            owned: (leaving (k,), to (k,)) from ``_owners``: the sorted rows that leave
+                under the current cuts and their owners (None: computed).
             general: every rank to every rank (one alltoall: after the cuts moved, or when
                 some particle jumped beyond the partners); otherwise point-to-point with the
                 partners only (``_partner_mask``), the same choice on every rank.
@@ -717,10 +723,9 @@ class DistributedFluid:
         s = self.local.state
         if owned is None:
             owned = _owners(s.x, self.axis, self.decomp.cuts, self.rank, self._partner_mask())
-        owner, leaving = owned[0], owned[1]
+        leaving, to = owned[0], owned[1]
         send = {}
         if leaving.size:
-            to = owner[leaving]
             for q in np.unique(to):
                 send[int(q)] = _subset(s, leaving[to == q])
         if general:
@@ -1004,55 +1009,94 @@ _MIGRATE_TAG = 72
 
 
 @numba.njit(cache=True)
-def _axis_range(x, axis):
-    """(min, max) of x[:, axis] (inf, -inf for no rows)."""
-    lo = np.inf
-    hi = -np.inf
-    for i in range(x.shape[0]):
+def _halo_select(x, axis, lo, hi):
+    """The entries' range along the axis and every partner's band: (a_min, a_max, counts
+    (B,), rows (B, n)): the range of x[:, axis] (inf, -inf for no rows), and for each band
+    b the ``counts[b]`` entries with lo[b] <= x[:, axis] < hi[b] (m) in
+    ``rows[b, :counts[b]]``, in index order (the rest of ``rows`` is not written).
+
+    One strided pass over x copies the axis coordinate out and takes its range; each band
+    then scans that copy without branches (every index is written, the count moves on
+    only inside the band), which is faster than a count pass and a copy pass per band with
+    a separate range pass."""
+    n = x.shape[0]
+    nb = lo.shape[0]
+    rows = np.empty((nb, n), dtype=np.int64)
+    counts = np.zeros(nb, dtype=np.int64)
+    col = np.empty(n)
+    a_min = np.inf
+    a_max = -np.inf
+    for i in range(n):
         a = x[i, axis]
-        lo = min(lo, a)
-        hi = max(hi, a)
-    return lo, hi
+        col[i] = a
+        a_min = min(a_min, a)
+        a_max = max(a_max, a)
+    for b in range(nb):
+        lo_b = lo[b]
+        hi_b = hi[b]
+        out = rows[b]
+        k = 0
+        for i in range(n):
+            a = col[i]
+            out[k] = i
+            k += (a >= lo_b) & (a < hi_b)
+        counts[b] = k
+    return a_min, a_max, counts, rows
 
 
 @numba.njit(cache=True)
-def _halo_rows(x, v, rho, p, c, m, kind, axis, lo, hi):
-    """The rows (k, 2 dim + 5) that go to one rank: x, v, rho, p, c, m, kind of the entries
-    with lo <= x[:, axis] < hi (m), in index order (one pass to count, one to copy)."""
-    n, dim = x.shape
-    k = 0
-    for i in range(n):
-        if x[i, axis] >= lo and x[i, axis] < hi:
-            k += 1
-    rows = np.empty((k, 2 * dim + 5))
-    r = 0
-    for i in range(n):
-        if x[i, axis] >= lo and x[i, axis] < hi:
-            for d in range(dim):
-                rows[r, d] = x[i, d]
-                rows[r, dim + d] = v[i, d]
-            rows[r, 2 * dim] = rho[i]
-            rows[r, 2 * dim + 1] = p[i]
-            rows[r, 2 * dim + 2] = c[i]
-            rows[r, 2 * dim + 3] = m[i]
-            rows[r, 2 * dim + 4] = kind[i]
-            r += 1
-    return rows
+def _halo_pack(rows, x, v, rho, p, c, m, kind):
+    """One message (k (2 dim + 5),) float64 of the entries ``rows`` (k,), field after
+    field: x (k, dim) and v (k, dim) row-major, then rho, p, c, m and kind (k,) each, so
+    that the receiver's fields are views of it (:func:`_halo_fields`)."""
+    k = rows.shape[0]
+    dim = x.shape[1]
+    out = np.empty(k * (2 * dim + 5))
+    o_v = k * dim
+    o_s = 2 * k * dim
+    for r in range(k):
+        i = rows[r]
+        for d in range(dim):
+            out[r * dim + d] = x[i, d]
+            out[o_v + r * dim + d] = v[i, d]
+        out[o_s + r] = rho[i]
+        out[o_s + k + r] = p[i]
+        out[o_s + 2 * k + r] = c[i]
+        out[o_s + 3 * k + r] = m[i]
+        out[o_s + 4 * k + r] = kind[i]
+    return out
+
+
+def _halo_fields(buf: np.ndarray, dim: int) -> tuple:
+    """The fields of one halo message (:func:`_halo_pack`): x, v (k, dim), rho, p, c, m
+    (k,) as views, kind (k,) int8."""
+    k = buf.size // (2 * dim + 5)
+    o = 2 * k * dim
+    x = buf[: k * dim].reshape(k, dim)
+    v = buf[k * dim : o].reshape(k, dim)
+    rho, p, c, m, kind = (buf[o + j * k : o + (j + 1) * k] for j in range(5))
+    return x, v, rho, p, c, m, kind.astype(np.int8)
 
 
 @numba.njit(cache=True)
 def _owners(x, axis, cuts, rank, partners):
-    """Each row's owner under the cuts, the rows that leave this rank, and whether one goes
-    to a rank that is no partner, in one pass: (owner (n,) int64, leaving (k,) int64 in
-    increasing order, far bool). The owner of coordinate a is the number of cuts <= a, as
-    :meth:`SlabDecomposition.owner` (searchsorted, side "right")."""
+    """The rows that leave this rank under the cuts, their owners, and whether one goes
+    to a rank that is no partner, in one pass: (leaving (k,) int64 in increasing order,
+    to (k,) int64, far bool). The owner of coordinate a is the number of cuts <= a, as
+    :meth:`SlabDecomposition.owner` (searchsorted, side "right"); a row inside this
+    rank's slab is known by two comparisons, the others search the cuts."""
     n = x.shape[0]
     nc = cuts.shape[0]
-    owner = np.empty(n, dtype=np.int64)
+    lo_me = cuts[rank - 1] if rank > 0 else -np.inf
+    hi_me = cuts[rank] if rank < nc else np.inf
+    leaving = np.empty(n, dtype=np.int64)
+    to = np.empty(n, dtype=np.int64)
     k = 0
     far = False
     for i in range(n):
         a = x[i, axis]
+        if a >= lo_me and a < hi_me:
+            continue
         lo = 0
         hi = nc
         while lo < hi:
@@ -1061,15 +1105,10 @@ def _owners(x, axis, cuts, rank, partners):
                 lo = mid + 1
             else:
                 hi = mid
-        owner[i] = lo
-        if lo != rank:
+        if lo != rank:  # (a NaN coordinate lands on rank 0, as searchsorted puts it)
+            leaving[k] = i
+            to[k] = lo
             k += 1
             if not partners[lo]:
                 far = True
-    leaving = np.empty(k, dtype=np.int64)
-    k = 0
-    for i in range(n):
-        if owner[i] != rank:
-            leaving[k] = i
-            k += 1
-    return owner, leaving, far
+    return leaving[:k].copy(), to[:k].copy(), far

@@ -165,7 +165,8 @@ def test_an_entry_outside_its_slab_stops_every_rank():
 
 class _SpyComm:
     """A communicator that records the point-to-point destinations (tag, rank, whether
-    something was sent) and counts the alltoall calls, passing everything on."""
+    something was sent; pickled objects and raw buffers alike) and counts the alltoall
+    calls, passing everything on."""
 
     def __init__(self, comm):
         self._comm = comm
@@ -176,6 +177,10 @@ class _SpyComm:
         n = 0 if obj is None else obj.n if hasattr(obj, "n") else len(obj)
         self.sends.append((tag, dest, n > 0))
         return self._comm.isend(obj, dest=dest, tag=tag)
+
+    def Isend(self, buf, dest, tag):
+        self.sends.append((tag, dest, np.asarray(buf).size > 0))
+        return self._comm.Isend(buf, dest=dest, tag=tag)
 
     def alltoall(self, objs):
         self.alltoalls += 1
@@ -336,9 +341,9 @@ def test_slab_owner_and_bounds():
 
 @pytest.mark.parametrize("n_cuts,rank", [(0, 0), (1, 0), (1, 1), (3, 1), (5, 4)])
 def test_owners_in_one_pass_are_the_slabs_owners(n_cuts, rank):
-    """distributed._owners gives SlabDecomposition.owner's ranks (coordinates on the cuts
-    included), the rows that leave in increasing order, and the far flag exactly when one
-    goes to a rank outside the partner mask."""
+    """distributed._owners gives the rows that leave in increasing order, with
+    SlabDecomposition.owner's ranks for them (coordinates on the cuts included), and the
+    far flag exactly when one goes to a rank outside the partner mask."""
     from fluid_sph.distributed import _owners
 
     rng = np.random.default_rng(n_cuts + rank)
@@ -348,14 +353,46 @@ def test_owners_in_one_pass_are_the_slabs_owners(n_cuts, rank):
     dec = SlabDecomposition(1, cuts)
     ref = dec.owner(x)
     partners = np.abs(np.arange(n_cuts + 1) - rank) <= 1
-    owner, leaving, far = _owners(x, 1, cuts, rank, partners)
-    assert np.array_equal(owner, ref)
+    leaving, to, far = _owners(x, 1, cuts, rank, partners)
     assert np.array_equal(leaving, np.flatnonzero(ref != rank))
+    assert np.array_equal(to, ref[leaving])
     assert far == bool(np.any(~partners[ref]))
     if n_cuts >= 3:
         assert far  # some rows lie two or more slabs away
     only_near = np.flatnonzero(partners[ref])
     assert not _owners(x[only_near], 1, cuts, rank, partners)[2]
+
+
+@pytest.mark.parametrize("dim,bands", [(2, 0), (3, 1), (3, 2)])
+def test_halo_rows_selected_in_one_pass_and_packed_field_by_field(dim, bands):
+    """distributed._halo_select gives the entries' range along the axis and, for every
+    band, exactly the entries inside it (lower bound included) in index order; the message
+    of _halo_pack gives back, through _halo_fields, each field of those entries bit for
+    bit."""
+    from fluid_sph.distributed import _halo_fields, _halo_pack, _halo_select
+
+    rng = np.random.default_rng(dim + bands)
+    n = 3000
+    x = rng.uniform(-1.0, 1.0, (n, dim))
+    lo = np.array([-0.9, 0.3][:bands])
+    hi = np.array([-0.5, 0.8][:bands])
+    x[:bands, 0] = lo  # on a band's lower bound: inside
+    x[bands : 2 * bands, 0] = hi  # on its upper bound: outside
+    a_min, a_max, counts, rows = _halo_select(x, 0, lo, hi)
+    assert (a_min, a_max) == (x[:, 0].min(), x[:, 0].max())
+    assert counts.shape == (bands,)
+    v = rng.normal(size=(n, dim))
+    rho, p, c, m = (rng.uniform(1.0, 2.0, n) for _ in range(4))
+    kind = rng.integers(0, 3, n).astype(np.int8)
+    for b in range(bands):
+        ref = np.flatnonzero((x[:, 0] >= lo[b]) & (x[:, 0] < hi[b]))
+        assert ref.size > 100
+        got = rows[b, : counts[b]]
+        assert np.array_equal(got, ref)
+        fields = _halo_fields(_halo_pack(got, x, v, rho, p, c, m, kind), dim)
+        for f, a in zip(fields, (x, v, rho, p, c, m, kind), strict=True):
+            assert f.dtype == a.dtype and np.array_equal(f, a[ref])
+    assert _halo_select(x[:0], 0, lo, hi)[:2] == (np.inf, -np.inf)
 
 
 def _rows_by_pid(state):
