@@ -133,17 +133,55 @@ def counting_sort_chunked(keys, n_cells, n_chunks):
     return order, start
 
 
+@njit(cache=True)
+def counting_sort_serial(keys, n_cells):
+    """Stable counting sort in one thread: returns (order (N,), cell_start (n_cells + 1,)),
+    the arrays of :func:`counting_sort_chunked`.
+
+    One array of counts serves as both the cell starts and the cursors: counted at
+    ``key + 2``, summed in place (entry ``c + 2`` is then the end of cell c), and the keys
+    scattered from the last one back, each taking the slot before its cell's cursor; at
+    the end entry ``c + 2`` is the start of cell c. It passes once over the cells, where
+    the chunked sort passes three times over arrays of one entry per cell and chunk: in a
+    tank, where most cells are empty, that pass is most of the sort.
+    """
+    n = keys.shape[0]
+    f = np.zeros(n_cells + 3, dtype=np.int64)
+    for i in range(n):
+        f[keys[i] + 2] += 1
+    total = 0
+    for j in range(n_cells + 2):
+        total += f[j]
+        f[j] = total
+    f[n_cells + 2] = n
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n - 1, -1, -1):
+        k = keys[i] + 2
+        s = f[k] - 1
+        f[k] = s
+        order[s] = i
+    return order, f[2:]
+
+
 PARALLEL_SORT_MIN = 20_000
 
 
 def counting_sort(keys, n_cells):
     """Stable counting sort: returns (order (N,), cell_start (n_cells + 1,)).
 
-    One chunk per Numba thread from ``PARALLEL_SORT_MIN`` keys on, one chunk (a serial
-    sort) below, where the threads' start-up costs more than the sort.
+    One chunk per Numba thread (:func:`counting_sort_chunked`) from ``PARALLEL_SORT_MIN``
+    keys on where the cells are fewer than half the keys (a block of fluid); the serial
+    sort (:func:`counting_sort_serial`) below, where the threads' start-up costs more than
+    the sort, and where the cells outnumber half the keys (a tank mostly empty: the 3D dam
+    break at dp 0.01 m has 502,320 cells for 208,716 particles), since there the chunked
+    sort's passes over one entry per cell and chunk cost more than the threads save
+    (``benchmarks/bench_rates.py --chunks-ab`` times both).
     """
-    chunks = numba.get_num_threads() if keys.shape[0] >= PARALLEL_SORT_MIN else 1
-    return counting_sort_chunked(keys, n_cells, chunks)
+    n = keys.shape[0]
+    threads = numba.get_num_threads()
+    if threads > 1 and n >= PARALLEL_SORT_MIN and 2 * n_cells < n:
+        return counting_sort_chunked(keys, n_cells, threads)
+    return counting_sort_serial(keys, n_cells)
 
 
 @njit(cache=True, parallel=True)

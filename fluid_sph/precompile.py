@@ -100,11 +100,14 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
             _types(x, v3, 1.0, counts, idx),
             0.8,
         ),  # fmt: skip
+        # the serial counting sort (a tank's cells outnumber half its particles; the
+        # chunked one, for a block of fluid of 20,000 particles or more, compiles at its
+        # first call)
         _entry(
-            "fluid_sph.neighbours.counting_sort_chunked",
-            neighbours.counting_sort_chunked,
-            _types(idx, 1, 1),
-            1.7,
+            "fluid_sph.neighbours.counting_sort_serial",
+            neighbours.counting_sort_serial,
+            _types(idx, 1),
+            0.4,
         ),  # fmt: skip
         # take: the image sources (int64), and the state's permutation (every field)
         _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(idx, idx), 0.5),

@@ -127,18 +127,54 @@ def test_identical_points_and_single_point():
     assert len(one) == 1 and len(one[0]) == 0
 
 
-@pytest.mark.parametrize("n_chunks", [1, 2, 3, 7, 6000])
+@pytest.mark.parametrize("n_chunks", [0, 1, 2, 3, 7, 6000])
 def test_chunked_counting_sort_equals_the_serial_one(n_chunks):
     """The parallel sort's chunks change nothing: the same stable order and cell starts
     as numpy's stable argsort, bit for bit, for any number of chunks (more chunks than
-    keys included)."""
+    keys included); n_chunks = 0 stands for the serial sort, which gives the same."""
     rng = np.random.default_rng(3)
     n_cells = 211
     keys = rng.integers(0, n_cells, 5003).astype(np.int64)
     keys[keys == 17] = 18  # an empty cell
-    order, start = nb.counting_sort_chunked(keys, n_cells, n_chunks)
+    keys[keys == n_cells - 1] = 0  # the last cell empty
+    if n_chunks:
+        order, start = nb.counting_sort_chunked(keys, n_cells, n_chunks)
+    else:
+        order, start = nb.counting_sort_serial(keys, n_cells)
     np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
     np.testing.assert_array_equal(start, np.r_[0, np.cumsum(np.bincount(keys, minlength=n_cells))])
+    assert start.shape == (n_cells + 1,) and start.flags.c_contiguous
+
+
+@pytest.mark.parametrize("cells_per_key", [0.1, 2.4])
+def test_counting_sort_takes_the_chunks_only_where_cells_are_fewer_than_half_the_keys(
+    cells_per_key, monkeypatch
+):
+    """counting_sort: the chunked sort on a dense block (fewer cells than half the keys),
+    the serial one in a mostly empty tank, with the same result (numpy's stable argsort)."""
+    import numba
+
+    rng = np.random.default_rng(5)
+    n = nb.PARALLEL_SORT_MIN + 1000
+    n_cells = int(cells_per_key * n)
+    keys = rng.integers(0, n_cells, n).astype(np.int64)
+    taken = []
+    chunked, serial = nb.counting_sort_chunked, nb.counting_sort_serial
+    monkeypatch.setattr(
+        nb, "counting_sort_chunked", lambda *a: taken.append("chunked") or chunked(*a)
+    )
+    monkeypatch.setattr(nb, "counting_sort_serial", lambda *a: taken.append("serial") or serial(*a))
+    keep = numba.get_num_threads()
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    try:
+        order, start = nb.counting_sort(keys, n_cells)
+        threads = numba.get_num_threads()
+    finally:
+        numba.set_num_threads(keep)
+    np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
+    assert start[-1] == n
+    dense = cells_per_key < 0.5
+    assert taken == ["chunked" if dense and threads > 1 else "serial"]
 
 
 @pytest.mark.parametrize("n_planes", [1, 2])
