@@ -185,39 +185,41 @@ def counting_sort(keys, n_cells):
 
 
 @njit(cache=True, parallel=True)
-def _take1(a, order):
-    out = np.empty(order.shape[0], dtype=a.dtype)
+def _take1(a, order, out):
     for i in prange(order.shape[0]):
         out[i] = a[order[i]]
-    return out
 
 
 @njit(cache=True, parallel=True)
-def _take2(a, order):
+def _take2(a, order, out):
     # element by element: a row assignment out[i] = a[k] compiles numba's shape checks and
     # their error formatting, ~2 s of cold-start compilation per scene
     m = a.shape[1]
-    out = np.empty((order.shape[0], m), dtype=a.dtype)
     for i in prange(order.shape[0]):
         k = order[i]
         for d in range(m):
             out[i, d] = a[k, d]
-    return out
 
 
-def take(a: np.ndarray, order: np.ndarray) -> np.ndarray:
-    """a[order] for a 1D or 2D array, in parallel (numpy's fancy indexing is serial).
+def take(a: np.ndarray, order: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """a[order] for a 1D or 2D C-contiguous array, in parallel (numpy's fancy indexing is
+    serial): into ``out`` ((len(order),) + a.shape[1:], a's dtype, C-contiguous, not
+    sharing memory with ``a``) where given, else into a new array; returns it.
 
     1D arrays of 8-byte items go through one compiled gather of int64 (a float64 array as
     its int64 view: the same bits), so that a first run compiles one signature, not one
     per dtype; 1D arrays of smaller items (the int8 kinds) take numpy's gather, which moves
     an eighth of the bytes.
     """
+    if out is None:
+        out = np.empty((order.shape[0],) + a.shape[1:], dtype=a.dtype)
     if a.ndim != 1:
-        return _take2(a, order)
-    if a.dtype.itemsize == 8:
-        return _take1(a.view(np.int64), order).view(a.dtype)
-    return a[order]
+        _take2(a, order, out)
+    elif a.dtype.itemsize == 8:
+        _take1(a.view(np.int64), order, out.view(np.int64))
+    else:
+        np.take(a, order, out=out)
+    return out
 
 
 def build(x: np.ndarray, support: float, reach: int = 2):

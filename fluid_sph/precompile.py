@@ -110,8 +110,8 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
             0.4,
         ),  # fmt: skip
         # take: the image sources (int64), and the state's permutation (every field)
-        _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(idx, idx), 0.5),
-        _entry("fluid_sph.neighbours._take2", neighbours._take2, _types(x, idx), 0.5),
+        _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(idx, idx, idx), 0.5),
+        _entry("fluid_sph.neighbours._take2", neighbours._take2, _types(x, idx, x), 0.5),
         _entry(
             "fluid_sph.integrator.predict_velocity",
             integrator.predict_velocity,

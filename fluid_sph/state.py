@@ -70,8 +70,25 @@ class ParticleState:
         return self.kind == FLUID
 
     def permute(self, order: np.ndarray) -> None:
-        """Reorder every array in place (by reassignment) with index array ``order``."""
+        """Reorder every array with index array ``order`` (by reassignment: new arrays).
+
+        A field that is the first rows of a larger buffer (the room that
+        ``fluid_sph.distributed`` keeps for arriving particles) gets a new buffer of the same
+        rows, so that the room survives the reordering.
+        """
         from .neighbours import take  # a parallel gather (numpy's fancy indexing is serial)
 
         for f in fields(self):
-            setattr(self, f.name, take(np.ascontiguousarray(getattr(self, f.name)), order))
+            a = np.ascontiguousarray(getattr(self, f.name))
+            rows = a.shape[0]
+            base = a.base
+            if (
+                isinstance(base, np.ndarray)
+                and base.flags.c_contiguous
+                and base.shape[1:] == a.shape[1:]
+                and base.dtype == a.dtype
+                and base.ctypes.data == a.ctypes.data
+            ):
+                rows = max(rows, base.shape[0])
+            buf = np.empty((rows,) + a.shape[1:], dtype=a.dtype)
+            setattr(self, f.name, take(a, order, buf[: order.shape[0]]))

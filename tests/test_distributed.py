@@ -408,8 +408,9 @@ def _rows_by_pid(state):
 def test_migration_rows_replaced_in_place_keep_every_particle_whole(n_out, n_in):
     """DistributedFluid._replace_rows (one process): the rows that leave go, the arrivals
     come in, and every particle keeps all its fields, whichever of the two is larger, with
-    holes among the last rows, after the solver's sort replaced the arrays (copied back into
-    the buffers) and past the buffers' capacity (400 arrivals on 252 particles)."""
+    holes among the last rows, after the solver's sort replaced the arrays (with the room
+    of the buffers they replace, taken as they are) and past the buffers' capacity (400
+    arrivals on 252 particles)."""
     from mpi4py import MPI
 
     from fluid_sph.distributed import _subset
@@ -440,8 +441,15 @@ def test_migration_rows_replaced_in_place_keep_every_particle_whole(n_out, n_in)
         assert s.n == n - n_out + n_in == dist.local._v_pred.shape[0]
         assert _rows_by_pid(s) == expected
         assert all(getattr(s, k).flags.c_contiguous for k in ("x", "v", "rho", "kind", "pid"))
-        s.permute(rng.permutation(s.n))  # as the solver's sort: new arrays
+        room = {k: b.shape[0] for k, b in dist._bufs.items()}
+        s.permute(rng.permutation(s.n))  # as the solver's sort: new arrays...
         n = s.n
+        # ...with the room of the buffers they replace, which the next replacement takes
+        # as they are (no copy back)
+        before = {k: getattr(s, k).base for k in ("x", "rho", "kind", "pid")}
+        assert all(b.shape[0] == room[k] for k, b in before.items())
+        bufs = dist._row_buffers(n)
+        assert all(bufs[k] is b for k, b in before.items())
 
 
 class _FakeComm:
