@@ -17,11 +17,14 @@ cuts are recomputed and the particles migrate to their new owners.
 
 Per step:
 
-1. rates: inside :meth:`FluidSolver.compute_rates`, after the EOS, each rank sends to
-   each partner its particles within one kernel support of that partner's slab
-   (positions, the rates' velocities, density, pressure, sound speed, mass, kind), and
-   takes the ones it receives as halo entries: they enter the sums (with
-   their symmetry-plane images), their rates are not written. Since every particle lies in
+1. rates: each rank sends to each partner its particles within one kernel support of
+   that partner's slab, and takes the ones it receives as halo entries: they enter the
+   sums (with their symmetry-plane images), their rates are not written. Without surface
+   images or covered walls the rows go out first, as they stand (positions, velocity,
+   acceleration, density, energy, mass, kind), and the receiver takes their predicted
+   velocity and EOS itself, so that no rank waits for another's sort and EOS; with them,
+   inside :meth:`FluidSolver.compute_rates` after the EOS and the images (positions, the
+   rates' velocities, density, pressure, sound speed, mass, kind). Since every particle lies in
    its owner's slab when the rates are taken, the halo holds every neighbour within the
    support of every local particle: the local sums equal the serial ones but for the
    order of the terms (round-off).
@@ -347,6 +350,13 @@ class DistributedFluid:
         # a message from _halo when an entry lay beyond the partners' bands (raised at the
         # step's shared verdict)
         self._halo_escape = None
+        self._posted = None  # the halo posted at the start of compute_rates (_post_halo)
+        # the halo's sends in flight (completed once every partner took them: _finish_sends)
+        # and the message buffers kept from step to step, by partner (fresh ones each step
+        # cost their page faults: a 0.5 MB message took 0.4-0.5 ms to arrive, 0.9 fresh)
+        self._sending = []
+        self._send_bufs = {}
+        self._recv_bufs = {}
         self._bufs = None  # the local fields' row buffers (_row_buffers)
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
@@ -431,7 +441,15 @@ class DistributedFluid:
 
     # -- verbs -------------------------------------------------------------------------
     def compute_rates(self) -> None:
-        """Rates of this rank's particles at level k (the halo is exchanged inside)."""
+        """Rates of this rank's particles at level k (the halo is exchanged inside).
+
+        Without surface images or covered walls, the halo leaves before the local solver's
+        first passes (sort, predicted velocities, EOS): each partner's rows go out as they
+        stand (x, v, a, rho, e, m, kind), and the receiver takes their predicted velocity
+        and EOS itself, the same functions on the same values as the sender's. A rank then
+        waits for its partners' posts only, not for the end of their first passes.
+        """
+        self._posted = self._post_halo() if self._sends_early() else None
         self.local.compute_rates()
 
     def stable_dt(self) -> float:
@@ -450,6 +468,7 @@ class DistributedFluid:
         local = self.local
         failure = None
         owned = None
+        self._finish_sends()  # every partner took its halo in the rates: nothing to wait for
         try:
             local.advance(dt, guard=False)
             local._guard_particles(local._suspects)
@@ -649,20 +668,71 @@ class DistributedFluid:
         MPI.Request.waitall(reqs)
         return recv
 
-    def _halo(self, x, v, rho, p, c, m, kind) -> HaloBatch | None:
-        """The halo provider: send my particles near the partners' slabs, take theirs."""
-        import time as _time
+    def _sends_early(self) -> bool:
+        """Whether the halo goes out before the local passes (no surface images or covered
+        walls, which the rates' evaluation itself makes: then it goes out with them)."""
+        return self.local._ghost_provider is None and self.local._cover_provider is None
 
-        t0 = _time.perf_counter()
-        w, e = self._reach()
-        dim = x.shape[1]
-        lo_me, hi_me = self.decomp.bounds(self.rank)
+    def _bands(self) -> tuple[list, np.ndarray, np.ndarray]:
+        """(partners, lo (P,), hi (P,)): the partners and their halo bands (m)."""
+        w, _ = self._reach()
         mask = self._partner_mask()
         peers = [q for q in range(self.size) if mask[q] and q != self.rank]
         bands = np.array([self.decomp.bounds(q) for q in peers]).reshape(-1, 2)
-        x = np.ascontiguousarray(x)
-        # the entries' range and every partner's rows in one pass over x
-        a_min, a_max, counts, rows = _halo_select(x, self.axis, bands[:, 0] - w, bands[:, 1] + w)
+        return peers, bands[:, 0] - w, bands[:, 1] + w
+
+    @staticmethod
+    def _room_for(store: dict, q: int, size: int) -> np.ndarray:
+        """The first ``size`` entries of partner q's buffer in ``store`` (float64), grown
+        to a quarter more where it is shorter."""
+        b = store.get(q)
+        if b is None or b.shape[0] < size:
+            b = store[q] = np.empty(int(1.25 * size) + 1024)
+        return b[:size]
+
+    def _send(
+        self, peers: list, rows: np.ndarray, counts: np.ndarray, width: int, pack, fields_in
+    ) -> None:
+        """Pack each partner's rows (``pack``, ``width`` float64 a row) into its send buffer
+        and send it (raw float64, no pickling); the sends complete in
+        :meth:`_finish_sends`, once the partners have taken them."""
+        self._finish_sends()
+        for b, q in enumerate(peers):
+            k = int(counts[b])
+            out = self._room_for(self._send_bufs, q, k * width)
+            pack(rows[b, :k], *fields_in, out)
+            self._sending.append(self.comm.Isend(out, dest=q, tag=_HALO_TAG))
+
+    def _finish_sends(self) -> None:
+        """Complete the halo's sends (each partner takes its message in the same rates
+        evaluation, so after it, and at the next exchange, this waits for nothing)."""
+        if self._sending:
+            from mpi4py import MPI
+
+            MPI.Request.Waitall(self._sending)
+            self._sending = []
+
+    def _receive(self, peers: list) -> list:
+        """Every partner's message, its size taken by a probe (empty ones left out), in
+        that partner's receive buffer (valid until the next exchange)."""
+        from mpi4py import MPI
+
+        got = []
+        status = MPI.Status()
+        for q in peers:
+            self.comm.Probe(source=q, tag=_HALO_TAG, status=status)
+            buf = self._room_for(self._recv_bufs, q, status.Get_count(MPI.DOUBLE))
+            self.comm.Recv(buf, source=q, tag=_HALO_TAG)
+            if buf.size:
+                got.append(buf)
+        return got
+
+    def _check_slab(self, x, a_range=None) -> None:
+        """Note an entry beyond its slab's band (raised at the step's shared verdict);
+        ``a_range``: the entries' (min, max) along the axis where known."""
+        _, e = self._reach()
+        lo_me, hi_me = self.decomp.bounds(self.rank)
+        a_min, a_max = _axis_range(x, self.axis) if a_range is None else a_range
         if x.shape[0] and (a_min < lo_me - e or a_max >= hi_me + e) and self._halo_escape is None:
             # an entry beyond the partners' bands: its pairs with non-partners are lost.
             # Stopped on every rank at this step's shared verdict (advance), not here
@@ -672,27 +742,48 @@ class DistributedFluid:
                 f"[{lo_me:.6g}, {hi_me:.6g}) m by more than {e:.4g} m: the halo exchange "
                 "with the neighbouring slabs would miss its pairs"
             )
-        fields_in = (
-            x, np.ascontiguousarray(v), np.ascontiguousarray(rho), np.ascontiguousarray(p),
-            np.ascontiguousarray(c), np.ascontiguousarray(m),
-            np.ascontiguousarray(kind, dtype=np.int8),
-        )  # fmt: skip
-        send = [_halo_pack(rows[b, : counts[b]], *fields_in) for b in range(len(peers))]
-        # raw float64 buffers (no pickling): sent first, each partner's size taken by a probe
-        from mpi4py import MPI
 
-        reqs = [
-            self.comm.Isend(buf, dest=q, tag=_HALO_TAG) for q, buf in zip(peers, send, strict=True)
-        ]
-        got = []
-        status = MPI.Status()
-        for q in peers:
-            self.comm.Probe(source=q, tag=_HALO_TAG, status=status)
-            buf = np.empty(status.Get_count(MPI.DOUBLE))
-            self.comm.Recv(buf, source=q, tag=_HALO_TAG)
-            if buf.size:
-                got.append(_halo_fields(buf, dim))
-        MPI.Request.Waitall(reqs)
+    def _post_halo(self) -> list:
+        """Send each partner the rows of its band as they stand before the rates' passes
+        (x, v, a, rho, e, m, kind): the partners, whose messages the provider takes."""
+        import time as _time
+
+        t0 = _time.perf_counter()
+        s = self.local.state
+        peers, lo, hi = self._bands()
+        counts, rows = _halo_select(s.x, self.axis, lo, hi)[2:]
+        fields_in = (s.x, s.v, s.acc, s.rho, s.e, s.m, s.kind)
+        self._send(peers, rows, counts, 3 * s.dim + 4, _halo_pack_state, fields_in)
+        spent = _time.perf_counter() - t0
+        self.comm_time += spent
+        self.halo_time += spent
+        return peers
+
+    def _halo(self, x, v, rho, p, c, m, kind) -> HaloBatch | None:
+        """The halo provider: send my particles near the partners' slabs, take theirs
+        (the ones posted at the start of compute_rates, where it posted them)."""
+        import time as _time
+
+        t0 = _time.perf_counter()
+        dim = x.shape[1]
+        x = np.ascontiguousarray(x)
+        if self._posted is not None:
+            peers = self._posted
+            self._posted = None
+            self._check_slab(x)
+            got = [self._rates_fields(buf, dim) for buf in self._receive(peers)]
+        else:
+            peers, lo, hi = self._bands()
+            # the entries' range and every partner's rows in one pass over x
+            a_min, a_max, counts, rows = _halo_select(x, self.axis, lo, hi)
+            self._check_slab(x, (a_min, a_max))
+            fields_in = (
+                x, np.ascontiguousarray(v), np.ascontiguousarray(rho), np.ascontiguousarray(p),
+                np.ascontiguousarray(c), np.ascontiguousarray(m),
+                np.ascontiguousarray(kind, dtype=np.int8),
+            )  # fmt: skip
+            self._send(peers, rows, counts, 2 * dim + 5, _halo_pack, fields_in)
+            got = [_halo_fields(buf, dim) for buf in self._receive(peers)]
         spent = _time.perf_counter() - t0
         self.comm_time += spent
         self.halo_time += spent
@@ -706,6 +797,25 @@ class DistributedFluid:
         else:
             parts = [np.concatenate([g[j] for g in got]) for j in range(7)]
         return HaloBatch(*parts)
+
+    def _rates_fields(self, buf: np.ndarray, dim: int) -> tuple:
+        """The rates' fields of one message of :meth:`_post_halo`: x, the predicted
+        velocity, rho, p, c, m, kind, with the predicted velocity and the EOS of the local
+        solver's own functions (``predict_velocity``, ``update_eos``: the same values as
+        the sender's)."""
+        from .eos import pressure_and_sound_speed
+        from .integrator import predict_velocity
+
+        x, v, a, rho, e, m, kind = _halo_fields_state(buf, dim)
+        local = self.local
+        v_pred = np.empty_like(v)
+        predict_velocity(v, a, kind, local._dt_prev, v_pred)
+        p = np.empty_like(rho)
+        c = np.empty_like(rho)
+        pressure_and_sound_speed(rho, e, local._eos, p, c)
+        if not local.cfg.wall_tension:
+            np.maximum(p, 0.0, out=p, where=kind != 0)
+        return x, v_pred, rho, p, c, m, kind
 
     def _migrate(self, owned: tuple | None = None, general: bool = True) -> None:
         """Send the particles that left this rank's slab to their new owners (collective).
@@ -1025,6 +1135,18 @@ _MIGRATE_TAG = 72
 
 
 @numba.njit(cache=True)
+def _axis_range(x, axis):
+    """(min, max) of x[:, axis] (inf, -inf for no rows)."""
+    lo = np.inf
+    hi = -np.inf
+    for i in range(x.shape[0]):
+        a = x[i, axis]
+        lo = min(lo, a)
+        hi = max(hi, a)
+    return lo, hi
+
+
+@numba.njit(cache=True)
 def _halo_select(x, axis, lo, hi):
     """The entries' range along the axis and every partner's band: (a_min, a_max, counts
     (B,), rows (B, n)): the range of x[:, axis] (inf, -inf for no rows), and for each band
@@ -1061,13 +1183,12 @@ def _halo_select(x, axis, lo, hi):
 
 
 @numba.njit(cache=True)
-def _halo_pack(rows, x, v, rho, p, c, m, kind):
-    """One message (k (2 dim + 5),) float64 of the entries ``rows`` (k,), field after
-    field: x (k, dim) and v (k, dim) row-major, then rho, p, c, m and kind (k,) each, so
-    that the receiver's fields are views of it (:func:`_halo_fields`)."""
+def _halo_pack(rows, x, v, rho, p, c, m, kind, out):
+    """One message ``out`` (k (2 dim + 5),) float64 of the entries ``rows`` (k,), field
+    after field: x (k, dim) and v (k, dim) row-major, then rho, p, c, m and kind (k,)
+    each, so that the receiver's fields are views of it (:func:`_halo_fields`)."""
     k = rows.shape[0]
     dim = x.shape[1]
-    out = np.empty(k * (2 * dim + 5))
     o_v = k * dim
     o_s = 2 * k * dim
     for r in range(k):
@@ -1080,7 +1201,6 @@ def _halo_pack(rows, x, v, rho, p, c, m, kind):
         out[o_s + 2 * k + r] = c[i]
         out[o_s + 3 * k + r] = m[i]
         out[o_s + 4 * k + r] = kind[i]
-    return out
 
 
 def _halo_fields(buf: np.ndarray, dim: int) -> tuple:
@@ -1092,6 +1212,36 @@ def _halo_fields(buf: np.ndarray, dim: int) -> tuple:
     v = buf[k * dim : o].reshape(k, dim)
     rho, p, c, m, kind = (buf[o + j * k : o + (j + 1) * k] for j in range(5))
     return x, v, rho, p, c, m, kind.astype(np.int8)
+
+
+@numba.njit(cache=True)
+def _halo_pack_state(rows, x, v, a, rho, e, m, kind, out):
+    """One early message ``out`` (k (3 dim + 4),) float64 of the entries ``rows`` (k,) as
+    they stand: x, v, a (k, dim) row-major, then rho, e, m and kind (k,) each
+    (:func:`_halo_fields_state`)."""
+    k = rows.shape[0]
+    dim = x.shape[1]
+    o_s = 3 * k * dim
+    for r in range(k):
+        i = rows[r]
+        for d in range(dim):
+            out[r * dim + d] = x[i, d]
+            out[k * dim + r * dim + d] = v[i, d]
+            out[2 * k * dim + r * dim + d] = a[i, d]
+        out[o_s + r] = rho[i]
+        out[o_s + k + r] = e[i]
+        out[o_s + 2 * k + r] = m[i]
+        out[o_s + 3 * k + r] = kind[i]
+
+
+def _halo_fields_state(buf: np.ndarray, dim: int) -> tuple:
+    """The fields of one early message (:func:`_halo_pack_state`): x, v, a (k, dim), rho,
+    e, m (k,) as views, kind (k,) int8."""
+    k = buf.size // (3 * dim + 4)
+    o = 3 * k * dim
+    x, v, a = (buf[j * k * dim : (j + 1) * k * dim].reshape(k, dim) for j in range(3))
+    rho, e, m, kind = (buf[o + j * k : o + (j + 1) * k] for j in range(4))
+    return x, v, a, rho, e, m, kind.astype(np.int8)
 
 
 @numba.njit(cache=True)

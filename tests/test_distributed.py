@@ -17,6 +17,8 @@ magnitudes (measured: 0 to 6e-17 over 200 steps in 2D, 100 in 3D).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -84,6 +86,55 @@ def test_halo_sums_equal_serial_sums(dim, dp):
     for got, ref in ((acc, ref_acc), (drho, ref_drho), (de, ref_de)):
         scale = max(np.abs(ref).max(), 1e-30)
         assert np.abs(got - ref).max() <= 1e-12 * scale
+
+
+@pytest.mark.mpi
+def test_the_halo_posted_before_the_local_passes_is_the_one_sent_after_them():
+    """After 31 steps of a 2D dam break (velocities, accelerations and the last dt
+    nonzero), the halo that leaves before the sort and EOS, whose predicted velocity and
+    EOS the receiver takes, holds the same entries with the same fields, bit for bit, as
+    the one sent after them (as with surface images); and both take one message a
+    partner."""
+    world = _world()
+    fluid = api.build_scene("dam-break", dim=2, dp=0.02, t_end=1.0).fluid
+    fluid.cfg.wall_tension = False  # the walls' pressure floored at 0 (checked below)
+    dist = DistributedFluid(fluid, world, threads=1)
+    for _ in range(31):  # the two evaluations below, 32 and 33, reorder no particle
+        dist.step()
+    assert dist.local.rate_evaluations % dist.cfg.sort_interval not in (0, 9)
+    batches = {}
+    provider = dist._halo
+    names = ("x", "v", "rho", "p", "c", "m", "kind")
+
+    def keep(*args):
+        b = provider(*args)  # views of the receive buffer, which the next exchange reuses
+        batches[mode] = dataclasses.replace(b, **{f: getattr(b, f).copy() for f in names})
+        return b
+
+    dist.local.set_halo_provider(keep)
+    spy = _SpyComm(world)
+    dist.comm = spy
+    mode = "early"
+    assert dist._sends_early()
+    acc = dist.state.acc.copy()  # the predicted velocity's: the evaluation rewrites it
+    # walls expanded a little: their EOS pressure is negative, which the walls' clamp
+    # (no wall tension) must take to 0 on the receiver as on the sender
+    assert not dist.local.cfg.wall_tension
+    dist.state.rho[dist.state.kind != 0] *= 0.995
+    dist.compute_rates()
+    mode = "late"
+    dist._sends_early = lambda: False
+    dist.state.acc[:] = acc
+    dist.compute_rates()
+    assert [d for t, d, _ in spy.sends] == [1 - world.rank] * 2
+    early, late = batches["early"], batches["late"]
+    assert early.n == late.n > 0
+    assert np.any(early.v != 0) and dist.local._dt_prev > 0
+    assert np.any((early.kind != 0) & (early.p == 0.0))
+    oe, ol = (np.lexsort(b.x.T) for b in (early, late))
+    for name in names:
+        a, b = getattr(early, name)[oe], getattr(late, name)[ol]
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
 
 
 @pytest.mark.mpi
@@ -389,7 +440,9 @@ def test_halo_rows_selected_in_one_pass_and_packed_field_by_field(dim, bands):
         assert ref.size > 100
         got = rows[b, : counts[b]]
         assert np.array_equal(got, ref)
-        fields = _halo_fields(_halo_pack(got, x, v, rho, p, c, m, kind), dim)
+        out = np.full(got.size * (2 * dim + 5), np.nan)
+        _halo_pack(got, x, v, rho, p, c, m, kind, out)
+        fields = _halo_fields(out, dim)
         for f, a in zip(fields, (x, v, rho, p, c, m, kind), strict=True):
             assert f.dtype == a.dtype and np.array_equal(f, a[ref])
     assert _halo_select(x[:0], 0, lo, hi)[:2] == (np.inf, -np.inf)
@@ -479,7 +532,7 @@ def test_two_ranks():
     from _mpi import run_marked_mpi
 
     r = run_marked_mpi(__file__, timeout=600)
-    assert "11 passed" in r.stdout
+    assert "12 passed" in r.stdout
 
 
 def test_three_ranks():
