@@ -565,6 +565,15 @@ def main() -> None:
         print(f"  {name:38s} {r['ms_per_step']:8.1f} ms/step (median)")
     sp = s1["ms_per_step"] / d2["ms_per_step"]
     print(f"speed-up 1 -> 2 ranks at 1 thread each: {sp:.2f} (goal >= 1.8)")
+    # each round's own ratio (its two launches a few seconds apart), which the drift over
+    # the rounds moves less than the ratio of the medians
+    per_round = sorted(
+        r1["ms_per_step"] / r2["ms_per_step"] for r1, r2 in zip(runs["s1"], runs["d2"], strict=True)
+    )
+    print(
+        "  per round (the serial launch and the 2-rank launch after it): median "
+        f"{np.median(per_round):.2f}, rounds " + ", ".join(f"{q:.2f}" for q in per_round)
+    )
     ceiling = 2.0 * s1["ms_per_step"] / pair["ms_per_step"]
     print(f"this machine's ceiling (2 x serial / the slower of two serial runs at once): "
           f"{ceiling:.2f}; the 2-rank speed-up is {100 * sp / ceiling:.0f} % of it")  # fmt: skip
