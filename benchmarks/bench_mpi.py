@@ -212,8 +212,9 @@ def interleaved_worker(args) -> None:
                                        boundary_weight=args.boundary_weight)}  # fmt: skip
     if args.against:
         other = _other_distributed(args.against)
+        w_other = args.boundary_weight if args.against_weight is None else args.against_weight
         fluids["other"] = other.DistributedFluid(build(), comm, threads=1,
-                                                 boundary_weight=args.boundary_weight)  # fmt: skip
+                                                 boundary_weight=w_other)  # fmt: skip
     if args.start:
         d = _load_start(args.start)
         serial.restore_state(d)
@@ -277,6 +278,8 @@ def interleaved(a) -> None:
     cmd, env = _command(2, 1, "interleaved", a)
     if a.against:
         cmd += ["--against", str(_other_file(a.against).parents[1])]
+        if a.against_weight is not None:
+            cmd += ["--against-weight", str(a.against_weight)]
     r = _result(cmd, *_run(cmd, env))
     ms = {k: np.array(v) for k, v in r["ms"].items()}
     n = a.steps
@@ -286,7 +289,9 @@ def interleaved(a) -> None:
     names = {"alone": "serial solver, one rank alone (the other asleep)",
              "pair": "serial solver on both ranks at once (the slower)",
              "this": "2 ranks x 1 thread, this tree",
-             "other": f"2 ranks x 1 thread, {a.against}"}  # fmt: skip
+             "other": f"2 ranks x 1 thread, {a.against}"
+                      + ("" if a.against_weight is None else
+                         f" (boundary weight {a.against_weight:g} against {a.boundary_weight:g})")}  # fmt: skip
     for k, v in ms.items():
         p25, p50, p75 = np.percentile(v, [25, 50, 75])
         print(f"  {names[k]:52s} {p50:7.1f} ms/step (p25-p75 {p25:.1f}-{p75:.1f})")
@@ -501,6 +506,9 @@ def main() -> None:
                     help="serial, both-at-once and 2-rank steps interleaved in one launch")  # fmt: skip
     ap.add_argument("--against", default=None, metavar="DIR",
                     help="with --interleaved: also another tree's distributed fluid (A/B)")  # fmt: skip
+    ap.add_argument("--against-weight", type=float, default=None, metavar="W",
+                    help="with --against: that tree's boundary weight (default --boundary-weight; "
+                    "--against this very tree then compares two weights)")  # fmt: skip
     ap.add_argument("--t-start", type=float, default=0.0,
                     help="start every configuration from the serial fluid at this time, s "
                     "(made once into results/bench_mpi/, then reused): a developed flow, "
@@ -518,6 +526,8 @@ def main() -> None:
         ap.error("--profile = True needs --alone (it profiles the ranks' solvers in one process)")
     if a.against is not None and not (a.interleaved or a.worker):
         ap.error(f"--against = {a.against!r} needs --interleaved")
+    if a.against_weight is not None and a.against is None:
+        ap.error(f"--against-weight = {a.against_weight} needs --against")
     if a.interleaved and a.alone:
         ap.error("--interleaved and --alone are two different measurements: give one")
     if a.steps < 1 or a.warmup < 1:

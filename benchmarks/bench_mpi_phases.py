@@ -14,7 +14,9 @@ prints each rank's milliseconds a step in:
 * ``dt wait``: the time step's allreduce (the waits for the slowest rank's rates);
 * ``advance``: the leap-frog, the guards and the owners, up to the energies' reduction;
 * ``energies wait``: that reduction; ``migration``: the point-to-point migration;
-* ``sort`` (part of ``before halo``), ``halo select`` (part of the halo's post).
+* ``sort`` (part of ``before halo``), ``halo select`` (part of the halo's post), ``row
+  buffers`` (part of the migration: the fields' buffers, copied anew where the solver's
+  sort left the fields without room).
 
 A wait on one rank that the other does not have is the imbalance of the stretch before it.
 
@@ -110,6 +112,7 @@ def main(argv=None) -> None:
     timed(fluid, "_migrate", "migration")
     timed(local, "_sort", "sort", nested=True)
     timed(dist_mod, "_halo_select", "halo select", nested=True)
+    timed(fluid, "_row_buffers", "row buffers", nested=True)
     local_dt = local.stable_dt
 
     def stable_dt():
@@ -148,7 +151,7 @@ def main(argv=None) -> None:
               f"{a.steps} steps from t = {a.t_start:g} s (+5 warm-up)")  # fmt: skip
         print(f"wall {1e3 * wall:.2f} ms a step; (fluid, all) particles per rank {counts}")
         order = ("before halo", "sort", "halo", "halo select", "rates", "dt wait", "advance",
-                 "energies wait", "migration")  # fmt: skip
+                 "energies wait", "migration", "row buffers")  # fmt: skip
         print(f"{'ms a step':16s}" + "".join(f"{'rank ' + str(r):>10s}" for r in range(comm.size)))
         for k in order:
             print(f"{k:16s}" + "".join(f"{r.get(k, 0.0):10.2f}" for r in rows))

@@ -353,7 +353,7 @@ class DistributedFluid:
         self._posted = None  # the halo posted at the start of compute_rates (_post_halo)
         # the halo's sends in flight (completed once every partner took them: _finish_sends)
         # and the message buffers kept from step to step, by partner (fresh ones each step
-        # cost their page faults: a 0.5 MB message took 0.4-0.5 ms to arrive, 0.9 fresh)
+        # cost their page faults, on the receiver about as much as the message's transfer)
         self._sending = []
         self._send_bufs = {}
         self._recv_bufs = {}
