@@ -526,6 +526,10 @@ def main() -> None:
         ap.error("--profile = True needs --alone (it profiles the ranks' solvers in one process)")
     if a.against is not None and not (a.interleaved or a.worker):
         ap.error(f"--against = {a.against!r} needs --interleaved")
+    for name in ("boundary_weight", "against_weight"):
+        w = getattr(a, name)
+        if w is not None and not (np.isfinite(w) and 0.0 <= w <= 1.0):
+            ap.error(f"--{name.replace('_', '-')} = {w} is outside [0, 1]")
     if a.against_weight is not None and a.against is None:
         ap.error(f"--against-weight = {a.against_weight} needs --against")
     if a.interleaved and a.alone:

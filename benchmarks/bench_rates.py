@@ -34,8 +34,9 @@ from call to call; a step's rates find them where the step's other passes left t
 ``--baseline`` the rates over the plain loop again, the two called in turn as well.
 ``--sort-ab`` times the step with the particles put in cell order every evaluation, every
 10 (the default) and never; ``--chunks-ab`` the counting
-sort serial against one chunk per thread (``neighbours.counting_sort_chunked``), alone and
-in the whole step.
+sort in one chunk and one per thread (``neighbours.counting_sort_chunked``) and the serial
+sort (``counting_sort_serial``) alone, and the whole step with the serial sort against
+``counting_sort``'s own choice.
 
 ``--real-run`` runs the 3D dam break of ``fsi run dam-break --dim 3 --dp 0.012`` (144,447
 particles) for 0.02 s through the runner, compiled beforehand, and prints its time per step
@@ -88,7 +89,9 @@ def _parse(argv):
     ap.add_argument("--skip-step", action="store_true", help="no FluidSolver.step() timing")
     ap.add_argument("--sort-ab", action="store_true", help="step with sort_interval 1, 10, 0")
     ap.add_argument(
-        "--chunks-ab", action="store_true", help="counting sort serial vs one chunk per thread"
+        "--chunks-ab",
+        action="store_true",
+        help="counting sort: chunked, serial, counting_sort's choice",
     )
     ap.add_argument("--curve", action="store_true", help="3D step time per particle vs N")
     ap.add_argument(
@@ -373,8 +376,14 @@ def bench(n: int, dim: int, a, threads: int) -> None:
                     max(a.repeat, 20),
                 )
                 print(f"  counting sort, {chunks} chunk(s): {t_c * 1e3:.3f} ms")
+            t_c, _, _ = timed(
+                lambda: neighbours.counting_sort_serial(keys, grid.n_cells), max(a.repeat, 20)
+            )
+            print(f"  counting sort, serial (counting_sort_serial): {t_c * 1e3:.3f} ms")
             keep = neighbours.PARALLEL_SORT_MIN
-            for label, least in (("serial", 1 << 62), ("chunked", keep)):
+            # counting_sort's own choice: the chunks where the cells are fewer than half the
+            # keys (the block), the serial sort otherwise
+            for label, least in (("serial", 1 << 62), ("dispatched", keep)):
                 neighbours.PARALLEL_SORT_MIN = least
                 t_ab, _ = step_timing(solver, max(a.repeat, 10))
                 print(f"  step with the {label} counting sort: {t_ab * 1e3:.2f} ms/step")

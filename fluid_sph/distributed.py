@@ -66,7 +66,7 @@ import numba
 import numpy as np
 
 from .solver import FluidSolver, SimulationUnstable
-from .state import ParticleState
+from .state import ParticleState, room
 
 #: a boundary particle's cost in the balance against a fluid particle's (measured with
 #: ``benchmarks/bench_mpi.py --boundary-weight``: see the README's distributed runs). 0.45
@@ -357,7 +357,6 @@ class DistributedFluid:
         self._sending = []
         self._send_bufs = {}
         self._recv_bufs = {}
-        self._bufs = None  # the local fields' row buffers (_row_buffers)
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
 
@@ -476,7 +475,7 @@ class DistributedFluid:
                 raise RuntimeError(self._halo_escape)
             # the rows that leave, their owners, and whether one jumped past the partners,
             # in one pass (numpy's searchsorted, != and the mask took 1 ms a step on a
-            # rank of 128,532 particles; an owner for every row, 0.55 ms)
+            # rank of 128,532 particles)
             owned = _owners(local.state.x, self.axis, self.decomp.cuts, self.rank,
                             self._partner_mask())  # fmt: skip
         except Exception as exc:  # noqa: BLE001 - shared with every rank, then raised
@@ -656,13 +655,17 @@ class DistributedFluid:
             self._partners_key = key
         return self._partners
 
+    def _peers(self) -> list:
+        """The partners other than this rank, in rank order."""
+        mask = self._partner_mask()
+        return [q for q in range(self.size) if mask[q] and q != self.rank]
+
     def _exchange(self, send: dict, tag: int) -> list:
         """Point-to-point: ``send`` {partner rank: object} to every partner (None where a
         partner gets nothing), and what every partner sent here, in rank order."""
         from mpi4py import MPI
 
-        mask = self._partner_mask()
-        peers = [q for q in range(self.size) if mask[q] and q != self.rank]
+        peers = self._peers()
         reqs = [self.comm.isend(send.get(q), dest=q, tag=tag) for q in peers]
         recv = [self.comm.recv(source=q, tag=tag) for q in peers]
         MPI.Request.waitall(reqs)
@@ -676,8 +679,7 @@ class DistributedFluid:
     def _bands(self) -> tuple[list, np.ndarray, np.ndarray]:
         """(partners, lo (P,), hi (P,)): the partners and their halo bands (m)."""
         w, _ = self._reach()
-        mask = self._partner_mask()
-        peers = [q for q in range(self.size) if mask[q] and q != self.rank]
+        peers = self._peers()
         bands = np.array([self.decomp.bounds(q) for q in peers]).reshape(-1, 2)
         return peers, bands[:, 0] - w, bands[:, 1] + w
 
@@ -727,12 +729,12 @@ class DistributedFluid:
                 got.append(buf)
         return got
 
-    def _check_slab(self, x, a_range=None) -> None:
+    def _check_slab(self, x, a_range: tuple) -> None:
         """Note an entry beyond its slab's band (raised at the step's shared verdict);
-        ``a_range``: the entries' (min, max) along the axis where known."""
+        ``a_range``: the entries' (min, max) along the axis (``_halo_select``'s)."""
         _, e = self._reach()
         lo_me, hi_me = self.decomp.bounds(self.rank)
-        a_min, a_max = _axis_range(x, self.axis) if a_range is None else a_range
+        a_min, a_max = a_range
         if x.shape[0] and (a_min < lo_me - e or a_max >= hi_me + e) and self._halo_escape is None:
             # an entry beyond the partners' bands: its pairs with non-partners are lost.
             # Stopped on every rank at this step's shared verdict (advance), not here
@@ -743,21 +745,23 @@ class DistributedFluid:
                 "with the neighbouring slabs would miss its pairs"
             )
 
-    def _post_halo(self) -> list:
+    def _post_halo(self) -> tuple:
         """Send each partner the rows of its band as they stand before the rates' passes
-        (x, v, a, rho, e, m, kind): the partners, whose messages the provider takes."""
+        (x, v, a, rho, e, m, kind): (the partners, whose messages the provider takes, and
+        the entries' (min, max) along the axis, which the passes before the rates do not
+        move: they only reorder the particles)."""
         import time as _time
 
         t0 = _time.perf_counter()
         s = self.local.state
         peers, lo, hi = self._bands()
-        counts, rows = _halo_select(s.x, self.axis, lo, hi)[2:]
+        a_min, a_max, counts, rows = _halo_select(s.x, self.axis, lo, hi)
         fields_in = (s.x, s.v, s.acc, s.rho, s.e, s.m, s.kind)
         self._send(peers, rows, counts, 3 * s.dim + 4, _halo_pack_state, fields_in)
         spent = _time.perf_counter() - t0
         self.comm_time += spent
         self.halo_time += spent
-        return peers
+        return peers, (a_min, a_max)
 
     def _halo(self, x, v, rho, p, c, m, kind) -> HaloBatch | None:
         """The halo provider: send my particles near the partners' slabs, take theirs
@@ -768,9 +772,9 @@ class DistributedFluid:
         dim = x.shape[1]
         x = np.ascontiguousarray(x)
         if self._posted is not None:
-            peers = self._posted
+            peers, a_range = self._posted
             self._posted = None
-            self._check_slab(x)
+            self._check_slab(x, a_range)
             got = [self._rates_fields(buf, dim) for buf in self._receive(peers)]
         else:
             peers, lo, hi = self._bands()
@@ -896,20 +900,19 @@ class DistributedFluid:
         solver's sort, which reorders each field into a new buffer of its old buffer's rows:
         ``ParticleState.permute``), those buffers; otherwise (after a restore, or short of
         room) new ones of 1.1 ``rows`` + 256 rows, the fields copied in. Copying every field
-        back after each sort instead cost 0.24 / 0.36 ms a step on the two ranks of the 3D
-        dam break at dp 0.01 m."""
+        back after each sort instead cost 0.22 / 0.37 ms a step on the two ranks of the 3D
+        dam break at dp 0.01 m, 0.08 / 0.09 now (``benchmarks/bench_mpi_phases.py --t-start
+        0.2``, its ``row buffers``, AMD EPYC)."""
         s = self.local.state
         arrays = {f.name: getattr(s, f.name) for f in fields(s)}
         arrays["_v_pred"] = self.local._v_pred
-        bases = {k: _room(a) for k, a in arrays.items()}
+        bases = {k: room(a) for k, a in arrays.items()}
         if all(b is not None and b.shape[0] >= rows for b in bases.values()):
-            self._bufs = bases
             return bases
         cap = int(1.1 * rows) + 256
         bufs = {k: np.empty((cap,) + a.shape[1:], dtype=a.dtype) for k, a in arrays.items()}
         for k, a in arrays.items():
             bufs[k][: s.n] = a
-        self._bufs = bufs
         return bufs
 
     def _set_local_state(self, state: ParticleState) -> None:
@@ -1098,23 +1101,6 @@ class GlobalView:
         return getattr(self._fluid, name)
 
 
-def _room(a: np.ndarray) -> np.ndarray | None:
-    """The buffer whose first rows ``a`` is (C-contiguous, the same row shape and dtype),
-    or None. The rows past ``a``'s are free room: the local state's fields are only ever
-    arrays of their own (this module's, the solver's sort's, a restore's copies)."""
-    b = a.base
-    if (
-        isinstance(b, np.ndarray)
-        and b.base is None
-        and b.flags.c_contiguous
-        and b.shape[1:] == a.shape[1:]
-        and b.dtype == a.dtype
-        and b.ctypes.data == a.ctypes.data
-    ):
-        return b
-    return None
-
-
 def _subset(s: ParticleState, idx: np.ndarray) -> ParticleState:
     return ParticleState(
         **{f.name: np.ascontiguousarray(getattr(s, f.name)[idx]) for f in fields(s)}
@@ -1132,18 +1118,6 @@ def _concat(parts: list[ParticleState]) -> ParticleState:
 #: message tags of the point-to-point exchanges
 _HALO_TAG = 71
 _MIGRATE_TAG = 72
-
-
-@numba.njit(cache=True)
-def _axis_range(x, axis):
-    """(min, max) of x[:, axis] (inf, -inf for no rows)."""
-    lo = np.inf
-    hi = -np.inf
-    for i in range(x.shape[0]):
-        a = x[i, axis]
-        lo = min(lo, a)
-        hi = max(hi, a)
-    return lo, hi
 
 
 @numba.njit(cache=True)

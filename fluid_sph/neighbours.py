@@ -175,7 +175,7 @@ def counting_sort(keys, n_cells):
     the sort, and where the cells outnumber half the keys (a tank mostly empty: the 3D dam
     break at dp 0.01 m has 502,320 cells for 208,716 particles), since there the chunked
     sort's passes over one entry per cell and chunk cost more than the threads save
-    (``benchmarks/bench_rates.py --chunks-ab`` times both).
+    (``benchmarks/bench_sort.py`` times both on the dam break).
     """
     n = keys.shape[0]
     threads = numba.get_num_threads()

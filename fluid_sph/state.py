@@ -11,6 +11,24 @@ WALL = 1  #: fixed dynamic boundary particle
 MOVING_WALL = 2  #: dynamic boundary particle moving with a prescribed velocity
 
 
+def room(a: np.ndarray) -> np.ndarray | None:
+    """The buffer whose first rows ``a`` is (owning its memory, C-contiguous, the same row
+    shape and dtype), or None. A state's fields are only ever arrays of their own (made by
+    ``create``, ``permute``, a restore's copies, ``fluid_sph.distributed``'s row buffers),
+    so the rows past ``a``'s are free room."""
+    b = a.base
+    if (
+        isinstance(b, np.ndarray)
+        and b.base is None
+        and b.flags.c_contiguous
+        and b.shape[1:] == a.shape[1:]
+        and b.dtype == a.dtype
+        and b.ctypes.data == a.ctypes.data
+    ):
+        return b
+    return None
+
+
 @dataclass
 class ParticleState:
     """Local particles of one domain.
@@ -80,15 +98,7 @@ class ParticleState:
 
         for f in fields(self):
             a = np.ascontiguousarray(getattr(self, f.name))
-            rows = a.shape[0]
-            base = a.base
-            if (
-                isinstance(base, np.ndarray)
-                and base.flags.c_contiguous
-                and base.shape[1:] == a.shape[1:]
-                and base.dtype == a.dtype
-                and base.ctypes.data == a.ctypes.data
-            ):
-                rows = max(rows, base.shape[0])
+            b = room(a)
+            rows = a.shape[0] if b is None else max(a.shape[0], b.shape[0])
             buf = np.empty((rows,) + a.shape[1:], dtype=a.dtype)
             setattr(self, f.name, take(a, order, buf[: order.shape[0]]))

@@ -37,6 +37,8 @@ def test_bad_input_is_refused(tmp_path):
     assert r.returncode == 2 and "two different measurements" in r.stderr
     r = _run("--steps", "0")
     assert r.returncode == 2 and "--steps = 0" in r.stderr
+    r = _run("--boundary-weight", "1.5")
+    assert r.returncode == 2 and "--boundary-weight = 1.5 is outside [0, 1]" in r.stderr
     r = _run("--against-weight", "0.2")
     assert r.returncode == 2 and "--against-weight = 0.2 needs --against" in r.stderr
     r = _run("--t-start", "-1")

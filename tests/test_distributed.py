@@ -494,7 +494,11 @@ def test_migration_rows_replaced_in_place_keep_every_particle_whole(n_out, n_in)
         assert s.n == n - n_out + n_in == dist.local._v_pred.shape[0]
         assert _rows_by_pid(s) == expected
         assert all(getattr(s, k).flags.c_contiguous for k in ("x", "v", "rho", "kind", "pid"))
-        room = {k: b.shape[0] for k, b in dist._bufs.items()}
+        from fluid_sph.state import room as room_of
+
+        # the replacement leaves every field the first rows of a buffer with room
+        room = {k: room_of(getattr(s, k)).shape[0] for k in ("x", "rho", "kind", "pid")}
+        assert all(r >= s.n for r in room.values())
         s.permute(rng.permutation(s.n))  # as the solver's sort: new arrays...
         n = s.n
         # ...with the room of the buffers they replace, which the next replacement takes
