@@ -34,7 +34,9 @@ Per step:
    only when some rank failed): a rank that finds a non-finite value, a density out of
    range or a particle outside the domain makes every rank raise the same
    :class:`~fluid_sph.solver.SimulationUnstable`, which names the rank; the energy guard
-   uses the global sums.
+   uses the global sums. The same reduction carries the ranks' largest fluid speeds, whose
+   bound every rank books as the fluid's travel for its dry walls
+   (:mod:`fluid_sph.drywalls`: a rank keeps the walls near its slab's faces in).
 4. migration: particles that left their slab go to the rank that owns their new position,
    with their ids and all their state (point-to-point with the partners; one alltoall
    after a rebalance, or when a particle jumped beyond the partners: that allreduce
@@ -74,8 +76,12 @@ from .state import ParticleState, room
 #: dp 0.01 m, compute of rank 0 / rank 1 in ms a step: 0.45 47.0 / 43.1, 0.35 45.4 / 45.1).
 #: Since the rates pass over dry walls (``rates._dry``), a wall far from the water
 #: costs almost nothing: from t = 0.2 s (``--t-start 0.2 --repeat 1``) 0.35 gave 38.0 /
-#: 27.5, 0.2 40.2 / 32.9, 0.1 35.1 / 35.4
-BOUNDARY_WEIGHT = 0.1
+#: 27.5, 0.2 40.2 / 32.9, 0.1 35.1 / 35.4. Since the dry walls leave the rates
+#: (``fluid_sph.drywalls``), 0.05: ``bench_mpi_phases.py --t-start 0.2`` put the rates at
+#: 29.1 / 25.0 ms with 0.1 (rank 1, with most walls, waiting 3.2 ms a step for the dt) and
+#: 27.0 / 25.5 with 0.05; ``bench_mpi.py --interleaved --against /work/main
+#: --boundary-weight 0.05 --against-weight 0.1`` read 1.025 per round, 0.03 against 0.05 0.997
+BOUNDARY_WEIGHT = 0.05
 
 __all__ = [
     "HaloBatch",
@@ -327,6 +333,7 @@ class DistributedFluid:
         )
         self.local = FluidSolver(cfg, local_state)
         self.local.c_ref = solver.c_ref  # the same reference on every rank (from the whole set)
+        self._set_decomp(cuts)
         self.local.set_halo_provider(self._halo)
         if solver._cover_provider is not None:
             self.local.set_cover_provider(solver._cover_provider)
@@ -359,6 +366,13 @@ class DistributedFluid:
         self._recv_bufs = {}
         counts = self.particle_counts()
         self.counts_max, self.counts_min = max(counts), min(counts)
+
+    def _set_decomp(self, cuts) -> None:
+        """The slabs from ``cuts``; the local solver's dry walls take this rank's faces (a
+        wall near one stays in the rates, and the set is found again)."""
+        self.decomp = SlabDecomposition(self.axis, cuts)
+        if self.local._dry is not None:
+            self.local._dry.set_faces(self.axis, *self.decomp.bounds(self.rank))
 
     def _cost(self, kind: np.ndarray) -> np.ndarray:
         """(n,) balance weight of particles of these kinds: 1 fluid, boundary_weight others."""
@@ -485,9 +499,11 @@ class DistributedFluid:
         far = owned is not None and bool(owned[2])
         # the energies and both flags in one reduction (also when a guard tripped: the
         # summary reports the energies); the diagnoses only when some rank failed
-        failed, far_ranks = self._sum_energies(failure is not None, far)
+        failed, far_ranks, vmax = self._sum_energies(failure is not None, far)
         if failed:
             self._raise_if_any(failure)
+        if local._dry is not None:
+            local._dry.book(dt * vmax)  # another rank's fluid may near this rank's walls
         self._migrate(owned[:2] if owned is not None else None, general=far_ranks > 0)
         local._guard_step(dt)  # dt and dt0 are the same on every rank
         local._guard_energy(self.energy, self.energy0, self.external_work, self.energy_scale)
@@ -599,7 +615,7 @@ class DistributedFluid:
         shaped = {f.name: np.array(local[f"state.{f.name}"]) for f in fields(ParticleState)}
         self._set_local_state(ParticleState(**shaped))  # this rank's count, for the shape checks
         self.local.restore_state(local)
-        self.decomp = SlabDecomposition(self.axis, cuts)
+        self._set_decomp(cuts)
         self.external_work = float(d["external_work"])
         self.energy_error_estimate = float(d["energy_error_estimate"])
         self.energy = tuple(float(e) for e in np.asarray(d["energy"]))
@@ -919,10 +935,12 @@ class DistributedFluid:
         self.local.state = state
         self.local._v_pred = np.zeros_like(state.x)  # rewritten before every evaluation
 
-    def _sum_energies(self, failed: bool = False, far: bool = False) -> tuple[int, int]:
-        """The global energies and running sums (one Allreduce), with two flags summed in
-        the same reduction: returns (ranks whose guards or code failed, ranks with a
-        particle bound beyond the partners)."""
+    def _sum_energies(self, failed: bool = False, far: bool = False) -> tuple[int, int, float]:
+        """The global energies and running sums (one Allreduce), with two flags and the
+        fluid's speeds summed in the same reduction: returns (ranks whose guards or code
+        failed, ranks with a particle bound beyond the partners, a bound on the largest
+        fluid speed of the step over every rank, m/s: (sum_r vmax_r^4)^(1/4), at least the
+        largest and at most R^(1/4) times it)."""
         import time as _time
 
         from mpi4py import MPI
@@ -932,7 +950,7 @@ class DistributedFluid:
         first = self.energy0 is None and local.energy0 is not None
         vals = np.array(
             [float(failed), float(far), *local.energy, local.external_work,
-             local.energy_error_estimate]
+             local.energy_error_estimate, local.step_vmax**4]
             + ([*local.energy0, local.energy_scale] if first else []),
             dtype=np.float64,
         )  # fmt: skip
@@ -942,10 +960,23 @@ class DistributedFluid:
         self.external_work = float(tot[5])
         self.energy_error_estimate = float(tot[6])
         if first:
-            self.energy0 = (float(tot[7]), float(tot[8]), float(tot[9]))
-            self.energy_scale = float(tot[10])
+            self.energy0 = (float(tot[8]), float(tot[9]), float(tot[10]))
+            self.energy_scale = float(tot[11])
         self.comm_time += _time.perf_counter() - t0
-        return int(round(tot[0])), int(round(tot[1]))
+        return int(round(tot[0])), int(round(tot[1])), float(tot[7]) ** 0.25
+
+    def dry_walls_summary(self) -> dict | None:
+        """:meth:`FluidSolver.dry_walls_summary` over the ranks (collective): the walls
+        left out summed, the searches of the rank that ran most."""
+        mine = self.local.dry_walls_summary()
+        parts = self.comm.allgather(mine)
+        if mine is None:
+            return None
+        return {
+            "left_out": int(sum(p["left_out"] for p in parts)),
+            "searches": int(max(p["searches"] for p in parts)),
+            "skin_m": mine["skin_m"],
+        }
 
     def particle_counts(self) -> list[int]:
         """Particles on each rank, (R,) (collective)."""
@@ -966,7 +997,7 @@ class DistributedFluid:
             return False
         st = self.local.state
         cuts = balanced_cuts(self.comm, st.x[:, self.axis], weight=self._cost(st.kind))
-        self.decomp = SlabDecomposition(self.axis, cuts)
+        self._set_decomp(cuts)
         self._migrate()
         self.rebalances += 1
         return True

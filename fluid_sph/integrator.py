@@ -51,8 +51,9 @@ def predict_velocity(v, acc, kind, dt_prev, out):
 def _leapfrog_range(i0, i1, x, v, rho, e, m, acc, drho, de, kind, kick, dt, wall_v, gvec,
                     rho_lo, rho_hi, lo, hi):  # fmt: skip
     """:func:`leapfrog` for the particles [i0, i1); returns their (kinetic, potential,
-    internal, wall power, sum m|a|^2, suspects)."""
+    internal, wall power, sum m|a|^2, suspects, max |v^{k+1/2}|^2 of the fluid)."""
     dim = x.shape[1]
+    vmax2 = 0.0
     ke = 0.0
     pe = 0.0
     ue = 0.0
@@ -71,6 +72,7 @@ def _leapfrog_range(i0, i1, x, v, rho, e, m, acc, drho, de, kind, kick, dt, wall
             v2 = 0.0
             gx = 0.0
             a2 = 0.0
+            vn2 = 0.0
             for d in range(dim):
                 a2 += acc[i, d] * acc[i, d]
                 vold = v[i, d]
@@ -79,6 +81,7 @@ def _leapfrog_range(i0, i1, x, v, rho, e, m, acc, drho, de, kind, kick, dt, wall
                 v2 += vk * vk
                 gx += gvec[d] * x[i, d]
                 v[i, d] = vnew
+                vn2 += vnew * vnew
                 xn = x[i, d] + dt * vnew
                 x[i, d] = xn
                 if not (xn >= lo[d] and xn <= hi[d] and np.isfinite(vnew)):
@@ -86,6 +89,9 @@ def _leapfrog_range(i0, i1, x, v, rho, e, m, acc, drho, de, kind, kick, dt, wall
             ke += 0.5 * m[i] * v2
             pe -= m[i] * gx
             ma2 += m[i] * a2
+            # not (<=): a NaN speed is the largest
+            if not (vn2 <= vmax2):
+                vmax2 = vn2
         else:
             if k == MOVING_WALL:
                 p = 0.0
@@ -99,14 +105,14 @@ def _leapfrog_range(i0, i1, x, v, rho, e, m, acc, drho, de, kind, kick, dt, wall
                     bad = True
         if bad:
             suspects += 1
-    return ke, pe, ue, pw, ma2, suspects
+    return ke, pe, ue, pw, ma2, suspects, vmax2
 
 
 @njit(cache=True, parallel=True)
 def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rho_lo, rho_hi,
              lo, hi):  # fmt: skip
     """Advance one step in place; returns (kinetic, potential, internal, wall power,
-    sum m|a|^2, suspects).
+    sum m|a|^2, suspects, vmax).
 
     The energies are those of level k: kinetic from v^k = (v^{k-1/2} + v^{k+1/2})/2,
     potential -m g.x^k of the fluid, internal sum m e^k of every particle. The wall power
@@ -121,6 +127,9 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
             (m): ``suspects`` counts the particles that may break a guard after the step
             (:func:`check` names the first; 0 means none does), so that the serial check
             runs only when one might (the pass over the particles is this one).
+
+    vmax is the largest fluid speed |v^{k+1/2}| (m/s), the one that moved the fluid over
+    the step (eq 20): dt vmax bounds every fluid particle's move (``fluid_sph.drywalls``).
     """
     n = x.shape[0]
     kick = 0.5 * (dt_prev + dt)
@@ -128,10 +137,10 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
     # depend on the threads, and the parallel loop compiles in a fraction of the time of
     # one with six reductions
     nc = min(_LF_CHUNKS, max(n, 1))
-    part = np.empty((nc, 5))
+    part = np.empty((nc, 6))
     bad = np.empty(nc, dtype=np.int64)
     for c in prange(nc):
-        s0, s1, s2, s3, s4, s5 = _leapfrog_range(
+        s0, s1, s2, s3, s4, s5, s6 = _leapfrog_range(
             (n * c) // nc, (n * (c + 1)) // nc, x, v, rho, e, m, acc, drho, de, kind, kick,
             dt, wall_v, gvec, rho_lo, rho_hi, lo, hi,
         )  # fmt: skip
@@ -140,12 +149,14 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
         part[c, 2] = s2
         part[c, 3] = s3
         part[c, 4] = s4
+        part[c, 5] = s6
         bad[c] = s5
     ke = 0.0
     pe = 0.0
     ue = 0.0
     pw = 0.0
     ma2 = 0.0
+    vmax2 = 0.0
     suspects = 0
     for c in range(nc):
         ke += part[c, 0]
@@ -154,7 +165,9 @@ def leapfrog(x, v, rho, e, m, acc, drho, de, kind, dt_prev, dt, wall_v, gvec, rh
         pw += part[c, 3]
         ma2 += part[c, 4]
         suspects += bad[c]
-    return ke, pe, ue, pw, ma2, suspects
+        if not (part[c, 5] <= vmax2):
+            vmax2 = part[c, 5]
+    return ke, pe, ue, pw, ma2, suspects, np.sqrt(vmax2)
 
 
 @njit(cache=True)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from . import eos, integrator, neighbours, rates
+from . import drywalls, eos, integrator, neighbours, rates
 from .kernels import kernel_id
 
 #: the kernels a scene's build calls, before its first step: the particle set-up's EOS
@@ -112,6 +112,19 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
         # take: the image sources (int64), and the state's permutation (every field)
         _entry("fluid_sph.neighbours._take1", neighbours._take1, _types(idx, idx, idx), 0.5),
         _entry("fluid_sph.neighbours._take2", neighbours._take2, _types(x, idx, x), 0.5),
+        # the dry walls: their search (the first evaluation), the entries that enter
+        _entry(
+            "fluid_sph.drywalls.find_dry",
+            drywalls.find_dry,
+            _types(x, kind, x, 1.0, 1, 1.0, 1.0, np.zeros(n, dtype=np.bool_)),
+            1.6,
+        ),  # fmt: skip
+        _entry(
+            "fluid_sph.drywalls.select_keys",
+            drywalls.select_keys,
+            _types(x, idx, np.zeros(n, dtype=np.uint8), 1, v3, 1.0, counts, idx, idx),
+            0.25,
+        ),  # fmt: skip
         _entry(
             "fluid_sph.integrator.predict_velocity",
             integrator.predict_velocity,

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, fields
 import numba
 import numpy as np
 
-from . import boundaries, integrator, neighbours, rates
+from . import boundaries, drywalls, integrator, neighbours, rates
 from .eos import EOSParams, invert, pressure_and_sound_speed, sound_speed_one
 from .kernels import SUPPORT, kernel_id, sigma
 from .state import FLUID, ParticleState
@@ -104,6 +104,11 @@ class FluidConfig:
         sort_interval: put the particles in cell order every this many rates evaluations
             (memory locality only; 0 = never; the rates find neighbours through a fresh
             cell list every evaluation either way).
+        dry_walls: leave the fixed walls that no fluid particle reaches out of the rates
+            (:mod:`fluid_sph.drywalls`; the rates are the same bit for bit, only faster).
+            Used with ``wall_pressure="continuity"``.
+        dry_wall_skin: the dry walls' skin, as a fraction of the support radius, in
+            (0, 10]: the set is found again once the fluid may have moved this far.
     """
 
     dim: int
@@ -128,6 +133,8 @@ class FluidConfig:
     sort_interval: int = 10
     wall_tension: bool = True
     wall_pressure: str = "continuity"
+    dry_walls: bool = True
+    dry_wall_skin: float = 0.5
 
     def __post_init__(self):
         check_range("dim", self.dim, (2, 3))
@@ -154,6 +161,13 @@ class FluidConfig:
         check_range("wall_pressure", self.wall_pressure, ("continuity", "extrapolated"))
         if not isinstance(self.wall_tension, bool | np.bool_):
             raise ValueError(f"wall_tension = {self.wall_tension!r} must be True or False")
+        if not isinstance(self.dry_walls, bool | np.bool_):
+            raise ValueError(f"dry_walls = {self.dry_walls!r} must be True or False")
+        if not (math.isfinite(self.dry_wall_skin) and 0.0 < self.dry_wall_skin <= 10.0):
+            raise ValueError(
+                f"dry_wall_skin = {self.dry_wall_skin} is outside the allowed range (0, 10] "
+                "(a fraction of the support radius)"
+            )
         if not (isinstance(self.sort_interval, int | np.integer) and self.sort_interval >= 0):
             raise ValueError(
                 f"sort_interval = {self.sort_interval!r} is outside the allowed range: an "
@@ -207,6 +221,13 @@ class FluidSolver:
         #: accelerations or velocities may have changed (stable_dt then takes a pass of its own)
         self._limits = None
         self._pack = rates.PackBuffers()  # the rates' packed arrays, reused from step to step
+        #: the fixed walls that no fluid reaches, left out of the rates (None: every wall in;
+        #: the extrapolated wall pressure writes walls from the cell list, so all stay in)
+        self._dry = (
+            drywalls.DryWalls(config.support, config.dry_wall_skin * config.support)
+            if config.dry_walls and config.wall_pressure == "continuity"
+            else None
+        )
         self._rates_ready = False
         self._ext_power = 0.0
         self._ghost_provider = None  # set_ghost_provider: extra halo particles per evaluation
@@ -215,6 +236,7 @@ class FluidSolver:
         #: number of wall particles the cover provider left out of the last evaluation
         self.covered_walls = 0
         self._suspects = 0  # particles the last leap-frog flagged for the guards
+        self.step_vmax = 0.0  # the largest fluid speed of the last step, m/s
         self._ghost_power = 0.0
         #: (G, dim) force of the fluid on the provider's images of the last evaluation, N
         self.ghost_forces = np.zeros((0, config.dim))
@@ -368,26 +390,15 @@ class FluidSolver:
             x, v, idx = xl, vl, None
         if halo_apart:
             hx = np.ascontiguousarray(halo.x)
-            lo, hi = neighbours.bounds(x)
-            hlo, hhi = neighbours.bounds(hx)
-            n_all = x.shape[0] + hx.shape[0]
-            grid = neighbours.grid_for_box(
-                np.minimum(lo, hlo), np.maximum(hi, hhi), n_all, cfg.support, cfg.reach
-            )
-            keys = np.empty(n_all, dtype=np.int64)
-            neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys[: x.shape[0]])
-            neighbours.cell_index(hx, grid.origin, grid.cell, grid.counts, keys[x.shape[0] :])
             halo_src = (
                 hx, np.ascontiguousarray(halo.v), np.ascontiguousarray(halo.m),
                 np.ascontiguousarray(halo.rho), np.ascontiguousarray(halo.p),
                 np.ascontiguousarray(halo.c), np.ascontiguousarray(halo.kind, dtype=np.int8),
             )  # fmt: skip
+            grid, order, start = self._cell_order(x, kind_t, idx, hx, halo_src[6])
         else:
-            grid = neighbours.make_grid(x, cfg.support, cfg.reach)
-            keys = np.empty(x.shape[0], dtype=np.int64)
-            neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys)
             halo_src = None
-        order, start = neighbours.counting_sort(keys, grid.n_cells)
+            grid, order, start = self._cell_order(x, kind_t, idx)
         val_src = order if idx is None else neighbours.take(idx, order)
         if cfg.wall_pressure == "extrapolated":
             # writes the local walls' rows of p_t, rho_t (the state's arrays themselves when
@@ -407,9 +418,10 @@ class FluidSolver:
         if ghosts is None:
             acc, drho, de = s.acc, s.drho, s.de  # written in place, at the particles' indices
         else:
-            acc = np.empty((n_own, cfg.dim))
-            drho = np.empty(n_own)
-            de = np.empty(n_own)
+            # zeros: the rates leave the dry walls' rows as they are
+            acc = np.zeros((n_own, cfg.dim))
+            drho = np.zeros(n_own)
+            de = np.zeros(n_own)
         t1 = _time.perf_counter()
         self._limits = rates.compute_rates(
             x, v, m_t, rho_t, p_t, c_t, kind_t, order, val_src, n_own, start, grid.origin,
@@ -436,6 +448,76 @@ class FluidSolver:
         self.rate_evaluations += 1
         self._ext_power = self._ghost_power if ghosts is not None else 0.0
         self._rates_ready = True
+
+    def dry_walls_summary(self) -> dict | None:
+        """The dry walls (:mod:`fluid_sph.drywalls`): how many the last search left out of
+        the rates, how many searches ran, the skin (m); None where every wall stays in."""
+        d = self._dry
+        if d is None:
+            return None
+        return {"left_out": d.count, "searches": d.rebuilds, "skin_m": d.skin}
+
+    def _cell_order(self, x, kind_t, idx, hx=None, hkind=None):
+        """The rates' grid, the entries in cell order and the cells' starts, without the dry
+        walls (:mod:`fluid_sph.drywalls`; found again here when the fluid may have moved a
+        skin since they were).
+
+        Args:
+            x: (M, dim) the entries' positions, m: the state's rows first, then surface
+                images, a halo copied on, symmetry images.
+            kind_t: the kinds of the entries' value sources; idx: (M,) the value source of
+                each entry (None: the entry itself).
+            hx: (H, dim) positions of a halo read apart (its entries follow x's, index M + j),
+                m; hkind: (H,) their kinds.
+
+        Returns:
+            (grid, order, start): the grid of every entry (the dry walls' box included, so
+            that the cells are those of the full set), the indices of the entries that enter
+            in cell order (K,) int64, and the cells' starts in ``order`` (n_cells + 1,).
+        """
+        cfg = self.cfg
+        n = self.state.n
+        nx = x.shape[0]
+        nh = 0 if hx is None else hx.shape[0]
+        dry = self._dry
+        lo, hi = neighbours.bounds(x)
+        if nh:
+            hlo, hhi = neighbours.bounds(hx)
+            lo, hi = np.minimum(lo, hlo), np.maximum(hi, hhi)
+        grid = neighbours.grid_for_box(lo, hi, nx + nh, cfg.support, cfg.reach)
+        if dry is not None and dry.stale:
+            # the float32 search's margin for coordinates up to the box's and a skin beyond
+            # (no fluid moves farther before the next search)
+            big = float(np.abs(np.concatenate([lo, hi])).max()) + dry.skin
+            s2 = cfg.support**2
+            s2f = rates._search_s2.py_func(np.array([big, 0.0, 0.0]), 0.0, np.zeros(3), s2)
+            kinds = kind_t if idx is None else kind_t[idx]
+            fluid_x = [x[kinds == FLUID]] + ([] if hx is None else [hx[hkind == FLUID]])
+            s = self.state
+            out = dry.rebuild(s.x, s.kind, s.pid, np.concatenate(fluid_x), float(s2f) / s2 - 1.0)
+            # the zero rates of a wall without pairs (those of its last pairs otherwise)
+            s.acc[out] = 0.0
+            s.drho[out] = 0.0
+            s.de[out] = 0.0
+        sel = None
+        if dry is None or dry.count == 0:
+            keys = np.empty(nx + nh, dtype=np.int64)
+            neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys[:nx])
+        else:
+            sel = np.empty(nx + nh, dtype=np.int64)
+            keys = np.empty(nx + nh, dtype=np.int64)
+            k = drywalls.select_keys(x, self.state.pid, dry.table, n, grid.origin, grid.cell,
+                                     grid.counts, sel, keys)  # fmt: skip
+            keys = keys[: k + nh]
+        if nh:
+            neighbours.cell_index(
+                hx, grid.origin, grid.cell, grid.counts, keys[keys.shape[0] - nh :]
+            )
+        order, start = neighbours.counting_sort(keys, grid.n_cells)
+        if sel is not None:
+            sel[k : k + nh] = np.arange(nx, nx + nh)
+            order = neighbours.take(sel[: k + nh], order)
+        return grid, order, start
 
     def set_ghost_provider(self, provider: Callable | None) -> None:
         """Extra halo particles for every rates evaluation from now on (None: none).
@@ -577,8 +659,9 @@ class FluidSolver:
         return dt
 
     def advance(self, dt: float, guard: bool = True) -> None:
-        """Leap-frog from level k to k+1 (eqs 16-20) with step dt (s), then the guards
-        (``guard=False``: none; a distributed fluid runs them across its ranks)."""
+        """Leap-frog from level k to k+1 (eqs 16-20) with step dt (s), then the guards and
+        the dry walls' travel (``guard=False``: neither; a distributed fluid runs the guards
+        across its ranks and books a travel bound over every rank's fluid)."""
         if not self._rates_ready:
             raise RuntimeError("advance() called before compute_rates()")
         cfg = self.cfg
@@ -590,7 +673,7 @@ class FluidSolver:
             wall_v = np.asarray(cfg.wall_velocity(self.time + 0.5 * dt), dtype=np.float64)
         if self._dt0 is None:
             self._dt0 = dt
-        ke, pe, ue, pw, ma2, suspects = integrator.leapfrog(
+        ke, pe, ue, pw, ma2, suspects, vmax = integrator.leapfrog(
             s.x, s.v, s.rho, s.e, s.m, s.acc, s.drho, s.de, s.kind,
             self._dt_prev, dt, wall_v, cfg.gvec, self._rho_lo, self._rho_hi,
             self.domain_lo, self.domain_hi,
@@ -616,7 +699,11 @@ class FluidSolver:
         self._limits = None
         self.timings["advance"] += _time.perf_counter() - t0
         self._suspects = int(suspects)
+        #: the largest fluid speed of the step, m/s (dt vmax bounds each fluid particle's move)
+        self.step_vmax = float(vmax)
         if guard:
+            if self._dry is not None:
+                self._dry.book(dt * self.step_vmax)
             self._guard(dt, suspects)
 
     def step(self) -> float:
@@ -715,6 +802,8 @@ class FluidSolver:
             self.timings[k] = float(d.get(f"timings.{k}", 0.0))
         self._rates_ready = False
         self._limits = None
+        if self._dry is not None:
+            self._dry.invalidate()
 
     # -- guards --------------------------------------------------------------------------
     def total_energy(self) -> float:

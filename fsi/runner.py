@@ -894,6 +894,8 @@ def _summary(scene, history, wall, status, diagnosis, loop_info) -> dict:
         tr = fl.timings["rates"]
         ts = fl.timings["search"]
         s["fluid_timings_s"] = dict(fl.timings)
+        if hasattr(fl, "dry_walls_summary"):
+            s["dry_walls"] = fl.dry_walls_summary()
         if tr > 0:
             s["particle_updates_per_s"] = n * fl.rate_evaluations / tr
             s["particle_updates_per_s_with_search"] = n * fl.rate_evaluations / (tr + ts)

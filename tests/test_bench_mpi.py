@@ -7,6 +7,8 @@ import sys
 
 from _mpi import ROOT, mpiexec
 
+from fluid_sph.distributed import BOUNDARY_WEIGHT
+
 SCRIPT = ROOT / "benchmarks" / "bench_mpi.py"
 
 
@@ -24,7 +26,7 @@ def test_interleaved_against_a_copy_of_this_tree(tmp_path):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     for line in ("serial solver, one rank alone", "2 ranks x 1 thread, this tree",
                  "speed-up 1 -> 2 ranks", "other / this per round",
-                 "(boundary weight 0.2 against 0.1)"):  # fmt: skip
+                 f"(boundary weight 0.2 against {BOUNDARY_WEIGHT:g})"):  # fmt: skip
         assert line in r.stdout, r.stdout
 
 

@@ -38,11 +38,12 @@ PLATE = dict(dp=0.02, plate_length=0.2, water_depth=0.2, t_end=0.02, snapshot_ti
 COLUMN = dict(dp=0.025, t_end=0.03, rest_time=0.0, ramp_end=0.05, snapshot_times="none",
               field_interval=0.01, surface_ghosts=True)  # fmt: skip
 
-#: summary.json entries that measure the machine, not the run
+#: summary.json entries that measure the machine, not the run; and the dry walls' searches
+#: (fluid_sph.drywalls), a cache that a restart finds anew: it changes no result
 TIMING = {"wall_time_s", "cpu_time_s", "cpus_busy", "coupler_timings_s", "fluid_timings_s",
           "output_timings_s", "wall_time_shares", "particle_updates_per_s", "command",
           "particle_updates_per_s_with_search", "particle_steps_per_s_overall", "restarted",
-          "checkpoint"}  # fmt: skip
+          "checkpoint", "dry_walls"}  # fmt: skip
 
 
 def _same_bits(a, b) -> bool:

@@ -195,6 +195,35 @@ def test_migration_loses_and_duplicates_nothing():
 
 
 @pytest.mark.mpi
+@pytest.mark.parametrize("dim,dp,steps,skin", [(2, 0.02, 400, 0.05), (3, 0.04, 250, 0.01)])
+def test_dry_walls_left_out_on_two_ranks_change_nothing(dim, dp, steps, skin):
+    """The dry walls (fluid_sph.drywalls) over ranks: each rank's set tested against its own
+    fluid, the walls near its slab's faces kept, the travel bounded over every rank's
+    fluid, and the cuts moving often (each move finds the set again). With a small skin the
+    run is the same bit for bit as with every wall in (tolerance none: test_drywalls)."""
+    world = _world()
+    runs = []
+    for on in (True, False):
+        fluid = api.build_scene("dam-break", dim=dim, dp=dp, t_end=1.0, dry_walls=on,
+                                dry_wall_skin=skin).fluid  # fmt: skip
+        dist = DistributedFluid(fluid, world, threads=1, rebalance_threshold=0.01,
+                                rebalance_interval=25)  # fmt: skip
+        for _ in range(steps):
+            dist.step()
+        runs.append(dist)
+    on, off = runs
+    assert on.local._dry.count > 0 and off.local._dry is None
+    assert on.rebalances == off.rebalances > 0
+    rebuilds = world.allgather(on.local._dry.rebuilds)
+    assert min(rebuilds) > on.rebalances + 1  # by the travel too, not only the cuts
+    for name in ("x", "v", "rho", "e", "acc"):
+        a, b = (v.gather_to_root([name]) for v in runs)
+        if world.rank == 0:
+            assert np.array_equal(a[name], b[name]), name
+    assert on.energy == off.energy
+
+
+@pytest.mark.mpi
 def test_an_entry_outside_its_slab_stops_every_rank():
     """A particle moved by hand into the other rank's slab, past the halo band, between two
     steps (nothing in a run does this: the migration puts every particle in its owner's
@@ -351,11 +380,18 @@ def test_threads_do_not_oversubscribe():
 def test_cuts_balance_the_cost(dim, dp):
     """The automatic cuts give each rank the same cost (fluid 1, boundary particle
     BOUNDARY_WEIGHT) to within one lattice plane of particles, the granularity of a cut
-    through a lattice: at most the rebalance threshold (10 %) here."""
+    through a lattice: the heaviest plane across the axis (in 3D at dp 0.04 m, 120 water
+    particles: 14 % of a rank's share)."""
     world = _world()
+    full = api.build_scene("dam-break", dim=dim, dp=dp, t_end=1.0).fluid
+    s = full.state
     dist = DistributedFluid(api.build_scene("dam-break", dim=dim, dp=dp, t_end=1.0).fluid, world)
+    weight = dist._cost(s.kind)
+    _, plane = np.unique(np.round(s.x[:, dist.axis], 9), return_inverse=True)
+    heaviest = np.bincount(plane, weights=weight).max()
     load = dist.loads()
-    assert load.max() / load.mean() - 1.0 <= dist.rebalance_threshold
+    assert load.sum() == pytest.approx(weight.sum(), rel=1e-12)
+    assert load.max() - load.mean() <= heaviest
 
 
 @pytest.mark.mpi
@@ -536,7 +572,7 @@ def test_two_ranks():
     from _mpi import run_marked_mpi
 
     r = run_marked_mpi(__file__, timeout=600)
-    assert "12 passed" in r.stdout
+    assert "14 passed" in r.stdout
 
 
 def test_three_ranks():

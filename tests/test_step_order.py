@@ -172,7 +172,7 @@ def test_the_leapfrog_sums_do_not_depend_on_the_threads():
     assert out[0][0] == out[1][0]
     for k in base:
         np.testing.assert_array_equal(out[0][1][k], out[1][1][k])
-    ke, pe, ue, pw, ma2, suspects = out[0][0]
+    ke, pe, ue, pw, ma2, suspects, vmax = out[0][0]
     fl = base["kind"] == 0
     mw = base["kind"] == 2
     m = base["m"]
@@ -183,3 +183,6 @@ def test_the_leapfrog_sums_do_not_depend_on_the_threads():
     assert pw == pytest.approx(-np.sum(m[mw] * (base["acc"][mw] @ wall_v)), rel=1e-12)
     assert ma2 == pytest.approx(np.sum(m[fl, None] * base["acc"][fl] ** 2), rel=1e-12)
     assert suspects == 3
+    # the largest fluid speed of the new half-step velocity (drywalls' travel bound)
+    v_new = base["v"] + 0.5 * (dt_prev + dt) * base["acc"]
+    assert vmax == np.sqrt((v_new[fl] ** 2).sum(axis=1).max())

@@ -94,6 +94,23 @@ def fluid_params(
             "extrapolated from the fluid around them (Adami et al. 2012; one MPI rank only)",
             choices=("continuity", "extrapolated"),
         ),
+        Param(
+            "dry_walls",
+            True,
+            "-",
+            "leave the fixed walls no fluid particle reaches out of the rates (the same "
+            "results bit for bit, faster; fluid_sph.drywalls)",
+        ),
+        Param(
+            "dry_wall_skin",
+            0.5,
+            "-",
+            "the dry walls' skin, fraction of the kernel support: the set is found again "
+            "once the fluid may have moved this far",
+            low=0.0,
+            low_open=True,
+            high=10.0,
+        ),  # fmt: skip
         Param("rho0", 1000.0, "kg/m^3", "reference density", low=1.0, high=2e4),
         Param("gravity", 9.81, "m/s^2", "gravitational acceleration", low=0.0, high=100.0),
         Param(
@@ -209,6 +226,8 @@ def fluid_config(values: dict, eos: EOSParams, lo, hi, symmetry=(), wall_velocit
         wall_velocity=wall_velocity,
         wall_tension=values.get("wall_tension", True),
         wall_pressure=values.get("wall_pressure", "continuity"),
+        dry_walls=bool(values.get("dry_walls", True)),
+        dry_wall_skin=float(values.get("dry_wall_skin", 0.5)),
     )
 
 
