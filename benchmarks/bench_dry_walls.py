@@ -1,129 +1,122 @@
-"""What the rates' pass over dry walls leaves (``fluid_sph.rates._dry``), on fsi's dam break.
+"""The dry walls left out of the rates (``fluid_sph.drywalls``): the step with and without.
 
-A wall particle pairs only with fluid particles, so a wall farther than one kernel support
-from every fluid particle (a dry wall) adds nothing to any sum. This script builds the dam
-break (``--dim 3``, ``--dp 0.01`` m by default), counts its wall particles and the wet ones
-among them (within one support of a fluid particle, found over a cell list of one support),
-and times ``FluidSolver.compute_rates`` on two solvers, called in turn ``--calls`` times at
-each of ``--threads``: the whole particle set, and the same set without its dry walls. The
-fluid particles' rates of the two must agree to round-off (the order of the terms in a sum
-differs, the pairs do not): it prints the largest difference over the largest value. The
-gap between the two timings is what the dry walls still cost (their packing and sort, the
-fluid's candidates in their cells).
+A fixed wall that no fluid particle reaches has no pair and no rate. ``FluidConfig.dry_walls``
+(the scenes' ``dry_walls`` parameter, on by default) leaves such walls out of the rates'
+cell list and finds them again once the fluid may have moved a skin (``dry_wall_skin``, a
+fraction of the support). This script builds a scene twice (``--scene``, default the 3D dam
+break at ``--dp`` 0.01 m; ``--set NAME=VALUE`` for any other parameter), with
+``dry_walls`` on and off, optionally takes both to the state at ``--t-start`` (the serial
+fluid's checkpoint that ``benchmarks/bench_mpi.py --t-start`` writes under
+``results/bench_mpi/``, 3D dam break only), and steps the two fluids in turn ``--steps``
+times at each of ``--threads`` (the VM's drift hits both alike). It prints the CPU, the
+walls, the dry walls at the last search for them, the searches, the median ms a step of each, the
+median of the per-step ratios, and whether the two states are the same bit for bit (they
+must be: the dry walls change no sum).
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_dry_walls.py [--dim 3] [--dp 0.01] [--calls 15] [--threads 1,2]
+    .venv/bin/python benchmarks/bench_dry_walls.py [--scene dam-break] [--dim 3] [--dp 0.01] [--t-start 0.2] [--steps 40] [--threads 1,2] [--set NAME=VALUE ...]
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import pathlib
 import sys
 import time
 
 import numpy as np
-from numba import njit
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1]))
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-
-@njit(cache=True)
-def wet_walls(x, fluid, s):
-    """(n,) bool: True for fluid particles and for walls within s (m) of a fluid particle."""
-    n, dim = x.shape
-    lo = np.empty(dim)
-    nc = np.empty(3, dtype=np.int64)
-    nc[:] = 1
-    for d in range(dim):
-        lo[d] = x[:, d].min()
-        nc[d] = int((x[:, d].max() - lo[d]) / s) + 1
-    cell = np.zeros((n, 3), dtype=np.int64)
-    key = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        for d in range(dim):
-            cell[i, d] = int((x[i, d] - lo[d]) / s)
-        key[i] = cell[i, 0] + nc[0] * (cell[i, 1] + nc[1] * cell[i, 2])
-    order = np.argsort(key)
-    start = np.zeros(nc[0] * nc[1] * nc[2] + 1, dtype=np.int64)
-    for i in range(n):
-        start[key[i] + 1] += 1
-    for c in range(start.shape[0] - 1):
-        start[c + 1] += start[c]
-    rz = 1 if dim == 3 else 0
-    out = fluid.copy()
-    for i in range(n):
-        if fluid[i]:
-            continue
-        for dz in range(-rz, rz + 1):
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    cx, cy, cz = cell[i, 0] + dx, cell[i, 1] + dy, cell[i, 2] + dz
-                    if min(cx, cy, cz) < 0 or cx >= nc[0] or cy >= nc[1] or cz >= nc[2]:
-                        continue
-                    k = cx + nc[0] * (cy + nc[1] * cz)
-                    for q in range(start[k], start[k + 1]):
-                        j = order[q]
-                        if fluid[j] and np.sum((x[i] - x[j]) ** 2) < s * s:
-                            out[i] = True
-    return out
+#: the state fields compared between the two fluids
+FIELDS = ("x", "v", "rho", "e", "p", "c", "acc", "drho", "de")
 
 
-def main() -> None:
+def _parse(argv):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", default="dam-break")
     ap.add_argument("--dim", type=int, default=3)
     ap.add_argument("--dp", type=float, default=0.01)
-    ap.add_argument("--calls", type=int, default=15)
+    ap.add_argument("--t-start", type=float, default=0.0, help="s; 0: the scene's start")
+    ap.add_argument("--steps", type=int, default=40)
     ap.add_argument("--threads", default="1,2", help="comma-separated Numba thread counts")
-    a = ap.parse_args()
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    a = ap.parse_args(argv)
     if a.dim not in (2, 3):
         ap.error(f"--dim = {a.dim} must be 2 or 3")
     if not (np.isfinite(a.dp) and 0.002 <= a.dp <= 0.1):
         ap.error(f"--dp = {a.dp} is outside [0.002, 0.1] m")
-    if a.calls < 3:
-        ap.error(f"--calls = {a.calls}: at least 3 are needed for a median")
-    threads = [int(t) for t in a.threads.split(",")]
-    if any(t < 1 for t in threads):
-        ap.error(f"--threads = {a.threads!r}: each count must be >= 1")
+    if a.steps < 3:
+        ap.error(f"--steps = {a.steps}: at least 3 are needed for a median")
+    if not (np.isfinite(a.t_start) and a.t_start >= 0):
+        ap.error(f"--t-start = {a.t_start} s must be >= 0")
+    try:
+        a.threads = [int(t) for t in a.threads.split(",")]
+    except ValueError:
+        ap.error(f"--threads = {a.threads!r}: comma-separated integers")
+    if any(t < 1 for t in a.threads):
+        ap.error(f"--threads = {a.threads}: each count must be >= 1")
+    a.overrides = {}
+    for item in a.set:
+        name, eq, value = item.partition("=")
+        if not eq or name in ("dry_walls", "dim", "dp"):
+            ap.error(f"--set {item!r}: NAME=VALUE, any scene parameter but dry_walls, dim, dp")
+        a.overrides[name] = value
+    return a
 
+
+def _fluid(a, on: bool, threads: int):
     import fsi.api as api
-    from fluid_sph.distributed import _subset
-    from fluid_sph.solver import FluidSolver
+
+    params = dict(a.overrides, dim=a.dim, dp=a.dp, dry_walls=on)
+    fluid = api.build_scene(a.scene, **params).fluid
+    fluid._threads = threads
+    if a.t_start > 0:
+        path = ROOT / "results" / "bench_mpi" / f"start_dp{a.dp:g}_t{a.t_start:g}.npz"
+        if a.scene != "dam-break" or a.dim != 3:
+            raise SystemExit("bench_dry_walls: --t-start needs --scene dam-break --dim 3")
+        if not path.is_file():
+            raise SystemExit(
+                f"bench_dry_walls: no {path.relative_to(ROOT)}; make it with "
+                f"benchmarks/bench_mpi.py --dp {a.dp:g} --t-start {a.t_start:g}"
+            )
+        with np.load(path) as z:
+            fluid.restore_state({k: z[k] for k in z.files})
+    return fluid
+
+
+def main(argv=None) -> None:
+    a = _parse(argv)
     from fsi.dryrun import cpu_model
 
-    built = api.build_scene("dam-break", dim=a.dim, dp=a.dp, t_end=10.0).fluid
-    s = built.state
-    fl = s.kind == 0
-    keep = wet_walls(s.x, fl, built.cfg.support)
-    print(f"CPU: {cpu_model()}; dam break, {a.dim}D, dp {a.dp} m: {s.n:,} particles, "
-          f"{int(fl.sum()):,} fluid, {int((~fl).sum()):,} walls, {int((keep & ~fl).sum()):,} "
-          "of them within a support of the water")  # fmt: skip
-    for th in threads:
-        cfg = dataclasses.replace(built.cfg, domain_lo=tuple(built.domain_lo),
-                                  domain_hi=tuple(built.domain_hi), threads=th)  # fmt: skip
-        solvers = {}
-        for name, idx in (("all", np.arange(s.n)), ("no dry walls", np.flatnonzero(keep))):
-            sv = FluidSolver(cfg, _subset(s, idx))
-            sv.c_ref = built.c_ref
-            sv.compute_rates()
-            solvers[name] = sv
-        ms = {k: [] for k in solvers}
-        for _ in range(a.calls):  # in turn: the VM's drift hits both alike
-            for k, sv in solvers.items():
-                t0 = time.perf_counter()
-                sv.compute_rates()
-                ms[k].append(1e3 * (time.perf_counter() - t0))
-        med = {k: float(np.median(v)) for k, v in ms.items()}
-        p, q = solvers["all"].state, solvers["no dry walls"].state
-        ip, iq = np.argsort(p.pid), np.argsort(q.pid)
-        fp, fq = p.kind[ip] == 0, q.kind[iq] == 0
-        dev = np.abs(p.acc[ip][fp] - q.acc[iq][fq]).max() / np.abs(p.acc[ip][fp]).max()
-        print(f"  {th} thread(s): compute_rates median {med['all']:.1f} ms with every wall, "
-              f"{med['no dry walls']:.1f} ms without the dry walls "
-              f"(ratio {med['all'] / med['no dry walls']:.2f}); fluid acc deviation "
-              f"{dev:.1e} of the largest")  # fmt: skip
+    for th in a.threads:
+        on, off = _fluid(a, True, th), _fluid(a, False, th)
+        s = on.state
+        walls = int(np.count_nonzero(s.kind != 0))
+        if th == a.threads[0]:
+            print(f"CPU: {cpu_model()}; {a.scene}, {a.dim}D, dp {a.dp} m, t = {on.time:.3g} s: "
+                  f"{s.n:,} particles, {s.n - walls:,} fluid, {walls:,} walls")  # fmt: skip
+        for f in (on, off):  # compiles, and the first rebuild
+            f.step()
+        ms_on, ms_off = [], []
+        for _ in range(a.steps):
+            t0 = time.perf_counter()
+            on.step()
+            t1 = time.perf_counter()
+            off.step()
+            t2 = time.perf_counter()
+            ms_on.append(1e3 * (t1 - t0))
+            ms_off.append(1e3 * (t2 - t1))
+        same = all(np.array_equal(getattr(on.state, k), getattr(off.state, k)) for k in FIELDS)
+        same = same and on.energy == off.energy
+        dry = on._dry
+        ratio = np.median(np.array(ms_off) / np.array(ms_on))
+        print(f"  {th} thread(s), {a.steps} steps to t = {on.time:.4g} s: {dry.count:,} dry walls "
+              f"at the last of {dry.rebuilds} searches; a step {np.median(ms_on):.2f} ms with "
+              f"dry walls left out, {np.median(ms_off):.2f} ms with every wall: per-step "
+              f"ratio {ratio:.3f}; states bit for bit the same: {same}")  # fmt: skip
 
 
 if __name__ == "__main__":
