@@ -7,7 +7,7 @@ fraction of the support). This script builds a scene twice (``--scene``, default
 break at ``--dp`` 0.01 m; ``--set NAME=VALUE`` for any other parameter), with
 ``dry_walls`` on and off, optionally takes both to the state at ``--t-start`` (the serial
 fluid's checkpoint that ``benchmarks/bench_mpi.py --t-start`` writes under
-``results/bench_mpi/``, 3D dam break only), and steps the two fluids in turn ``--steps``
+``results/bench_mpi/``, made here if missing; 3D dam break only), and steps the two fluids in turn ``--steps``
 times at each of ``--threads`` (the VM's drift hits both alike). It prints the CPU, the
 walls, the dry walls at the last search for them, the searches, the median ms a step of each, the
 median of the per-step ratios, and whether the two states are the same bit for bit (they
@@ -74,15 +74,12 @@ def _fluid(a, on: bool, threads: int):
     fluid = api.build_scene(a.scene, **params).fluid
     fluid._threads = threads
     if a.t_start > 0:
-        path = ROOT / "results" / "bench_mpi" / f"start_dp{a.dp:g}_t{a.t_start:g}.npz"
         if a.scene != "dam-break" or a.dim != 3:
             raise SystemExit("bench_dry_walls: --t-start needs --scene dam-break --dim 3")
-        if not path.is_file():
-            raise SystemExit(
-                f"bench_dry_walls: no {path.relative_to(ROOT)}; make it with "
-                f"benchmarks/bench_mpi.py --dp {a.dp:g} --t-start {a.t_start:g}"
-            )
-        with np.load(path) as z:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from bench_mpi import start_state  # the serial fluid's state there, made once
+
+        with np.load(start_state(a)) as z:
             fluid.restore_state({k: z[k] for k in z.files})
     return fluid
 
