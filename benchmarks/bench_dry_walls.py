@@ -111,7 +111,7 @@ def main(argv=None) -> None:
         dry = on._dry
         ratio = np.median(np.array(ms_off) / np.array(ms_on))
         print(f"  {th} thread(s), {a.steps} steps to t = {on.time:.4g} s: {dry.count:,} dry walls "
-              f"at the last of {dry.rebuilds} searches; a step {np.median(ms_on):.2f} ms with "
+              f"at the last of {dry.searches} searches; a step {np.median(ms_on):.2f} ms with "
               f"dry walls left out, {np.median(ms_off):.2f} ms with every wall: per-step "
               f"ratio {ratio:.3f}; states bit for bit the same: {same}")  # fmt: skip
 

@@ -4,14 +4,15 @@ A wall particle pairs only with fluid entries (the rates skip wall-wall pairs), 
 wall farther than one kernel support from every fluid entry has no pair: its sums are zero,
 so are its rates (a, drho, de), and its density, energy, pressure and sound speed do not
 change. In a tank most walls are dry (the 3D dam break at dp 0.01 m, t = 0.2 s: the search
-leaves 106,885 of its 135,516 walls out, ``benchmarks/bench_dry_walls.py --t-start 0.2``). Left out of the rates' cell list, they cost no key, no place in the sort, no
-packing, no cell in the pair loop's tiles and no written rate. No sum changes: the other
+leaves 106,885 of its 135,516 walls out, ``benchmarks/bench_dry_walls.py --t-start 0.2``).
+Left out of the rates' cell list, they cost no key, no place in the sort, no packing, no
+cell in the pair loop's tiles and no written rate. No sum changes: the other
 entries keep their cells (the grid is the one of every entry, the dry walls' bounding box
 included, and :func:`fluid_sph.neighbours.grid_for_box` is given every entry's count) and
 their order within a cell (the counting sort is stable), so the rates are the same bit for
 bit (``tests/test_drywalls.py``).
 
-Which walls. At a rebuild, the fixed walls (kind 1) with no fluid entry (the particles,
+Which walls. At a search, the fixed walls (kind 1) with no fluid entry (the particles,
 their symmetry images, another rank's halo) within ``radius = support (1 + m) + skin``. The
 float32 neighbour search keeps every pair within the support by testing against s^2 (1 +
 delta) (``rates._search_s2``: delta from the coordinates' magnitude, 5.7e-5 in the 1.6 m
@@ -20,11 +21,11 @@ tank at s = 0.024 m), so it may take in a candidate a little beyond the support;
 kernel would still change how a particle's candidates fall into the vector lanes, and so the
 order of its sums). Their rates are set to zero there (the rates of an
 evaluation that held them; a wall the water has left keeps those of its last pairs
-otherwise). Between rebuilds no fluid particle moves farther than ``travel``, the sum over
+otherwise). Between searches no fluid particle moves farther than ``travel``, the sum over
 the steps of dt max |v^{k+1/2}| (eq 20: x^{k+1} = x^k + dt v^{k+1/2}; the leap-frog returns
 the largest fluid speed, a symmetry plane's reflection only shortens a move), so while
 ``travel < skin`` every fluid entry stays farther than one support from every dry wall. At
-``travel >= skin`` the next evaluation rebuilds the set. A larger skin rebuilds less often
+``travel >= skin`` the next evaluation searches again. A larger skin searches less often
 and leaves more walls in.
 
 Over ranks (``fluid_sph.distributed``): a rank tests its own fluid entries, and keeps in every
@@ -33,7 +34,8 @@ so at least that far from the walls left out); ``travel`` books a bound of the l
 over every rank (the ranks' speeds reduced with the step's energies), so that another rank's
 fluid is covered too.
 
-Moving walls (kind 2) always stay in. The module depends on numpy and numba only.
+Moving walls (kind 2) always stay in. The module depends on numpy, numba and
+:mod:`fluid_sph.neighbours` (whose grid, cell keys and counting sort the search uses).
 """
 
 from __future__ import annotations
@@ -42,6 +44,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from . import neighbours
 
 FLUID = 0
 WALL = 1
@@ -58,68 +62,14 @@ def _cells_around(xi, lo, cell, n):
 
 
 @njit(cache=True)
-def find_dry(x, kind, fx, radius, axis, face_lo, face_hi, dry):
-    """dry[i] = True for the fixed walls (kind 1) of x farther than ``radius`` from every
-    position of fx and, when axis >= 0, farther than radius from the faces x[:, axis] =
-    face_lo and = face_hi (an infinite face: none); False for every other particle.
-
-    Args:
-        x: (N, dim) positions of the particles, m. kind: (N,) int8.
-        fx: (F, dim) positions of the fluid entries, m.
-        radius: m (> 0). axis: -1 (no faces) or the slab's axis; face_lo, face_hi: m.
-        dry: (N,) bool, out.
-
-    Serial: it runs once every few tens of steps (``benchmarks/bench_dry_walls.py`` counts
-    the searches); a parallel loop over the walls compiled in twice the time (3.3 against
-    1.6 s of CPU, ``benchmarks/bench_compile.py --alone drywalls``) and was no faster in a
-    throwaway timing.
-    """
+def _mark_dry(x, kind, fx, start, origin, cell, counts, radius, axis, face_lo, face_hi, dry):
+    """dry[i] for every particle of x (see :func:`find_dry`); fx: the fluid entries in cell
+    order on a grid of cells of at least radius (origin, cell, counts), start their cells'
+    starts. Serial: it runs once every few tens of steps (``benchmarks/bench_dry_walls.py``
+    counts the searches), and compiles in 0.5 s of CPU (``benchmarks/bench_compile.py
+    --alone drywalls``); a parallel form of the search compiled in twice the time of the
+    serial one and was no faster in a throwaway timing."""
     n, dim = x.shape
-    nf = fx.shape[0]
-    lo = np.zeros(3)
-    hi = np.zeros(3)
-    for d in range(dim):
-        lo[d] = np.inf
-        hi[d] = -np.inf
-    for j in range(nf):
-        for d in range(dim):
-            lo[d] = min(lo[d], fx[j, d])
-            hi[d] = max(hi[d], fx[j, d])
-    if nf == 0:  # no fluid: one empty cell
-        for d in range(dim):
-            lo[d] = 0.0
-            hi[d] = 0.0
-    # a grid of cells of at least radius over the fluid's box: the 3^dim cells around a
-    # wall's cell hold every fluid entry within radius of it
-    cell = radius
-    counts = np.ones(3, dtype=np.int64)
-    while True:
-        total = 1
-        for d in range(dim):
-            counts[d] = int((hi[d] - lo[d]) / cell) + 1
-            total *= counts[d]
-        if total <= 8 * nf + 1000:
-            break
-        cell *= 1.5
-    n_cells = counts[0] * counts[1] * counts[2]
-    key = np.empty(nf, dtype=np.int64)
-    start = np.zeros(n_cells + 1, dtype=np.int64)
-    for j in range(nf):
-        k = 0
-        for d in range(dim - 1, -1, -1):
-            c = min(max(int((fx[j, d] - lo[d]) / cell), 0), counts[d] - 1)
-            k = k * counts[d] + c
-        key[j] = k
-        start[k + 1] += 1
-    for k in range(n_cells):
-        start[k + 1] += start[k]
-    fill = start[:-1].copy()
-    ordered = np.empty((nf, 3))
-    for j in range(nf):
-        k = key[j]
-        for d in range(dim):
-            ordered[fill[k], d] = fx[j, d]
-        fill[k] += 1
     r2 = radius * radius
     for i in range(n):
         if kind[i] != WALL:
@@ -128,13 +78,13 @@ def find_dry(x, kind, fx, radius, axis, face_lo, face_hi, dry):
         if axis >= 0 and (x[i, axis] - face_lo <= radius or face_hi - x[i, axis] <= radius):
             dry[i] = False  # near a face of the slab: another rank's fluid may be that near
             continue
-        # the 3^dim cells around the wall's cell, clipped to the grid (empty: the wall lies
-        # more than a cell outside the fluid's box)
-        x0, x1 = _cells_around(x[i, 0], lo[0], cell, counts[0])
-        y0, y1 = _cells_around(x[i, 1], lo[1], cell, counts[1])
+        # the 3^dim cells around the wall's cell, which hold every fluid entry within
+        # radius of it, clipped to the grid (none: the wall lies a cell beyond the fluid)
+        x0, x1 = _cells_around(x[i, 0], origin[0], cell, counts[0])
+        y0, y1 = _cells_around(x[i, 1], origin[1], cell, counts[1])
         z0, z1 = 0, 0
         if dim == 3:
-            z0, z1 = _cells_around(x[i, 2], lo[2], cell, counts[2])
+            z0, z1 = _cells_around(x[i, 2], origin[2], cell, counts[2])
         wet = False
         if x0 > x1:
             z1 = z0 - 1  # no cell
@@ -144,7 +94,7 @@ def find_dry(x, kind, fx, radius, axis, face_lo, face_hi, dry):
                 for j in range(start[k0 + x0], start[k0 + x1 + 1]):  # a row of cells
                     r = 0.0
                     for d in range(dim):
-                        t = ordered[j, d] - x[i, d]
+                        t = fx[j, d] - x[i, d]
                         r += t * t
                     if r < r2:
                         wet = True
@@ -154,6 +104,34 @@ def find_dry(x, kind, fx, radius, axis, face_lo, face_hi, dry):
             if wet:
                 break
         dry[i] = not wet
+
+
+def find_dry(x, kind, fx, radius, axis=-1, face_lo=0.0, face_hi=0.0) -> np.ndarray:
+    """(N,) bool: True for the fixed walls (kind 1) of x farther than ``radius`` from every
+    position of fx and, when axis >= 0, farther than radius from the faces x[:, axis] =
+    face_lo and = face_hi (an infinite face: none); False for every other particle.
+
+    Args:
+        x: (N, dim) positions of the particles, m. kind: (N,) int8.
+        fx: (F, dim) positions of the fluid entries, m.
+        radius: m (> 0). axis: -1 (no faces) or the slab's axis; face_lo, face_hi: m.
+    """
+    dim = x.shape[1]
+    fx = np.ascontiguousarray(fx, dtype=np.float64).reshape(-1, dim)
+    if fx.shape[0]:
+        lo, hi = neighbours.bounds(fx)
+    else:  # no fluid: one empty cell
+        lo = hi = np.zeros(dim)
+    # cells of at least radius (reach 1), the neighbour search's grid and counting sort
+    # (the serial one, which every scene's first step has compiled: the search is rare)
+    grid = neighbours.grid_for_box(lo, hi, fx.shape[0], radius, reach=1)
+    keys = np.empty(fx.shape[0], dtype=np.int64)
+    neighbours.cell_index(fx, grid.origin, grid.cell, grid.counts, keys)
+    order, start = neighbours.counting_sort_serial(keys, grid.n_cells)
+    dry = np.empty(x.shape[0], dtype=np.bool_)
+    _mark_dry(x, kind, fx[order], start, grid.origin, grid.cell, grid.counts, float(radius),
+              int(axis), float(face_lo), float(face_hi), dry)  # fmt: skip
+    return dry
 
 
 @njit(cache=True)
@@ -175,22 +153,16 @@ def select_keys(x, pid, table, n_state, origin, cell, counts, sel, keys):
     1.8 s against 0.24 s of CPU (``benchmarks/bench_compile.py --alone drywalls``) and was
     slower on one thread in a throwaway timing.
     """
-    m, dim = x.shape
     p_max = table.shape[0]
     inv = 1.0 / cell
     k = 0
-    for i in range(m):
+    for i in range(x.shape[0]):
         if i < n_state:
             p = pid[i]
             if p < p_max and table[p] != 0:
                 continue
-        ix = min(max(int((x[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
-        iy = min(max(int((x[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
-        iz = 0
-        if dim == 3:
-            iz = min(max(int((x[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
         sel[k] = i
-        keys[k] = ix + counts[0] * (iy + counts[1] * iz)
+        keys[k] = neighbours.cell_key(x, i, origin, inv, counts)
         k += 1
     return k
 
@@ -209,16 +181,16 @@ class DryWalls:
         self.skin = float(skin)
         self.support = float(support)
         self.radius = self.support * (1.0 + SEARCH_MARGIN) + self.skin  # m, of the last search
-        #: (P,) uint8 by particle id, 1 for a dry wall; None: rebuild at the next evaluation
+        #: (P,) uint8 by particle id, 1 for a dry wall; None: search at the next evaluation
         self.table = None
         self.count = 0  # dry walls in the table
-        self.travel = 0.0  # m: bound on any fluid particle's move since the rebuild
+        self.travel = 0.0  # m: bound on any fluid particle's move since the search
         #: (axis, lo, hi) of a distributed rank's slab (m), or None
         self.faces = None
-        self.rebuilds = 0
+        self.searches = 0
 
     def invalidate(self) -> None:
-        """Rebuild at the next evaluation (a restored state, moved slab faces)."""
+        """Search again at the next evaluation (a restored state, moved slab faces)."""
         self.table = None
 
     def set_faces(self, axis: int, lo: float, hi: float) -> None:
@@ -232,23 +204,20 @@ class DryWalls:
 
     @property
     def stale(self) -> bool:
-        # not (<): a NaN travel rebuilds too
+        # not (<): a NaN travel searches again too
         return self.table is None or not (self.travel < self.skin)
 
-    def rebuild(self, x, kind, pid, fluid_x, delta: float = 0.0) -> np.ndarray:
+    def search(self, x, kind, pid, fluid_x, delta: float = 0.0) -> np.ndarray:
         """Find the dry walls among the state's rows (x (N, dim) m, kind (N,), pid (N,))
         against the fluid entries ``fluid_x`` (F, dim) m, with the float32 search's relative
         margin on s^2 ``delta`` until the next search; returns dry (N,) bool."""
-        n, dim = x.shape
         self.radius = self.support * (1.0 + max(SEARCH_MARGIN, 2.0 * float(delta))) + self.skin
-        dry = np.zeros(n, dtype=np.bool_)
         axis, flo, fhi = (-1, 0.0, 0.0) if self.faces is None else self.faces
-        fx = np.ascontiguousarray(fluid_x, dtype=np.float64).reshape(-1, dim)
-        find_dry(x, kind, fx, self.radius, axis, flo, fhi, dry)
-        size = int(pid.max()) + 1 if n else 0
+        dry = find_dry(x, kind, fluid_x, self.radius, axis, flo, fhi)
+        size = int(pid.max()) + 1 if pid.size else 0
         self.table = np.zeros(size, dtype=np.uint8)
         self.table[pid[dry]] = 1
         self.count = int(np.count_nonzero(dry))
         self.travel = 0.0
-        self.rebuilds += 1
+        self.searches += 1
         return dry

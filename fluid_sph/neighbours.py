@@ -82,21 +82,24 @@ def bounds(x):
     return lo, hi
 
 
+@njit(inline="always")
+def cell_key(x, i, origin, inv, counts):
+    """Linear cell index of position x[i] (x (N, dim)) on the grid (origin (3,) m, inv =
+    1 / cell 1/m, counts (3,)), clipped to the grid."""
+    ix = min(max(int((x[i, 0] - origin[0]) * inv), 0), counts[0] - 1)
+    iy = min(max(int((x[i, 1] - origin[1]) * inv), 0), counts[1] - 1)
+    iz = 0
+    if x.shape[1] == 3:
+        iz = min(max(int((x[i, 2] - origin[2]) * inv), 0), counts[2] - 1)
+    return ix + counts[0] * (iy + counts[1] * iz)
+
+
 @njit(cache=True, parallel=True)
 def cell_index(x, origin, cell, counts, out):
     """Linear cell index of every particle; x (N, dim)."""
-    dim = x.shape[1]
     inv = 1.0 / cell
     for i in prange(x.shape[0]):
-        ix = int((x[i, 0] - origin[0]) * inv)
-        iy = int((x[i, 1] - origin[1]) * inv)
-        iz = 0
-        if dim == 3:
-            iz = int((x[i, 2] - origin[2]) * inv)
-        ix = min(max(ix, 0), counts[0] - 1)
-        iy = min(max(iy, 0), counts[1] - 1)
-        iz = min(max(iz, 0), counts[2] - 1)
-        out[i] = ix + counts[0] * (iy + counts[1] * iz)
+        out[i] = cell_key(x, i, origin, inv, counts)
 
 
 @njit(cache=True, parallel=True)

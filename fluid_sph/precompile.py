@@ -114,16 +114,16 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
         _entry("fluid_sph.neighbours._take2", neighbours._take2, _types(x, idx, x), 0.5),
         # the dry walls: their search (the first evaluation), the entries that enter
         _entry(
-            "fluid_sph.drywalls.find_dry",
-            drywalls.find_dry,
-            _types(x, kind, x, 1.0, 1, 1.0, 1.0, np.zeros(n, dtype=np.bool_)),
-            1.6,
+            "fluid_sph.drywalls._mark_dry",
+            drywalls._mark_dry,
+            _types(x, kind, x, idx, v3, 1.0, counts, 1.0, 1, 1.0, 1.0, np.zeros(n, dtype=np.bool_)),
+            0.5,
         ),  # fmt: skip
         _entry(
             "fluid_sph.drywalls.select_keys",
             drywalls.select_keys,
             _types(x, idx, np.zeros(n, dtype=np.uint8), 1, v3, 1.0, counts, idx, idx),
-            0.25,
+            0.3,
         ),  # fmt: skip
         _entry(
             "fluid_sph.integrator.predict_velocity",

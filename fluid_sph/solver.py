@@ -455,7 +455,7 @@ class FluidSolver:
         d = self._dry
         if d is None:
             return None
-        return {"left_out": d.count, "searches": d.rebuilds, "skin_m": d.skin}
+        return {"left_out": d.count, "searches": d.searches, "skin_m": d.skin}
 
     def _cell_order(self, x, kind_t, idx, hx=None, hkind=None):
         """The rates' grid, the entries in cell order and the cells' starts, without the dry
@@ -494,7 +494,7 @@ class FluidSolver:
             kinds = kind_t if idx is None else kind_t[idx]
             fluid_x = [x[kinds == FLUID]] + ([] if hx is None else [hx[hkind == FLUID]])
             s = self.state
-            out = dry.rebuild(s.x, s.kind, s.pid, np.concatenate(fluid_x), float(s2f) / s2 - 1.0)
+            out = dry.search(s.x, s.kind, s.pid, np.concatenate(fluid_x), float(s2f) / s2 - 1.0)
             # the zero rates of a wall without pairs (those of its last pairs otherwise)
             s.acc[out] = 0.0
             s.drho[out] = 0.0

@@ -214,8 +214,8 @@ def test_dry_walls_left_out_on_two_ranks_change_nothing(dim, dp, steps, skin):
     on, off = runs
     assert on.local._dry.count > 0 and off.local._dry is None
     assert on.rebalances == off.rebalances > 0
-    rebuilds = world.allgather(on.local._dry.rebuilds)
-    assert min(rebuilds) > on.rebalances + 1  # by the travel too, not only the cuts
+    searches = world.allgather(on.local._dry.searches)
+    assert min(searches) > on.rebalances + 1  # by the travel too, not only the cuts
     for name in ("x", "v", "rho", "e", "acc"):
         a, b = (v.gather_to_root([name]) for v in runs)
         if world.rank == 0:

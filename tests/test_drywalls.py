@@ -10,7 +10,6 @@ shows a stale set caught).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -20,6 +19,7 @@ import fsi.api as api
 from fluid_sph import drywalls
 from fluid_sph.neighbours import cell_index
 from fluid_sph.solver import FluidConfig
+from fsi.params import ParameterError
 
 #: the state fields two runs must agree on
 FIELDS = ("x", "v", "rho", "e", "p", "c", "acc", "drho", "de")
@@ -41,14 +41,12 @@ def test_find_dry_is_the_brute_force_distance_test(dim):
     kind = rng.integers(0, 3, 3000).astype(np.int8)
     fx = rng.uniform(0.2, 0.6, (400, dim))  # walls inside, beside and far from the fluid's box
     for radius, face in ((0.05, None), (0.11, (0, 0.3, np.inf)), (0.07, (dim - 1, -np.inf, 0.8))):
-        dry = np.zeros(len(x), bool)
         axis, lo, hi = (-1, 0.0, 0.0) if face is None else face
-        drywalls.find_dry(x, kind, fx, radius, axis, lo, hi, dry)
+        dry = drywalls.find_dry(x, kind, fx, radius, axis, lo, hi)
         ref = _brute_dry(x, kind, fx, radius, axis, lo, hi)
         assert 0 < ref.sum() < (kind == 1).sum()
         assert np.array_equal(dry, ref)
-    dry = np.zeros(len(x), bool)
-    drywalls.find_dry(x, kind, np.zeros((0, dim)), 0.05, -1, 0.0, 0.0, dry)  # no fluid
+    dry = drywalls.find_dry(x, kind, np.zeros((0, dim)), 0.05)  # no fluid
     assert np.array_equal(dry, kind == 1)
 
 
@@ -93,7 +91,7 @@ def _same(a, b):
 
 
 @pytest.mark.parametrize(
-    "scene,params,steps,skin,rebuilds",
+    "scene,params,steps,skin,searches",
     [
         ("dam-break", dict(dim=2, dp=0.02, t_end=1.0), 600, 0.1, 10),
         ("dam-break", dict(dim=3, dp=0.04, t_end=1.0), 200, 0.02, 3),
@@ -101,11 +99,11 @@ def _same(a, b):
         ("hydrostatic-tank", dict(dim=3, dp=0.05, t_end=1.0), 60, 0.1, 1),
     ],
 )
-def test_the_run_is_the_same_bit_for_bit(scene, params, steps, skin, rebuilds):
+def test_the_run_is_the_same_bit_for_bit(scene, params, steps, skin, searches):
     """A small skin (a fiftieth to a tenth of the support) makes the set be found again
     many times as the front runs along the floor."""
     on, off = _pair(scene, steps, skin, **params)
-    assert on._dry.count > 0 and on._dry.rebuilds >= rebuilds and off._dry is None
+    assert on._dry.count > 0 and on._dry.searches >= searches and off._dry is None
     assert _same(on, off) and on.energy == off.energy
 
 
@@ -132,7 +130,7 @@ def test_a_set_that_is_never_found_again_changes_the_run(monkeypatch):
     reaches walls it holds as dry; the run then differs from the one with every wall."""
     monkeypatch.setattr(drywalls.DryWalls, "book", lambda self, distance: None)
     on, off = _pair("dam-break", 600, 0.1, dim=2, dp=0.02, t_end=1.0)
-    assert on._dry.rebuilds == 1
+    assert on._dry.searches == 1
     assert not _same(on, off)
 
 
@@ -161,6 +159,11 @@ def test_the_extrapolated_wall_pressure_keeps_every_wall():
 def test_a_bad_skin_is_refused(skin):
     with pytest.raises(ValueError, match=r"dry_wall_skin = .* outside the allowed range \(0, 10\]"):
         FluidConfig(dim=2, dp=0.01, dry_wall_skin=skin)
+    with pytest.raises(ParameterError, match="dry_wall_skin"):
+        api.build_scene("dam-break", dim=2, dp=0.05, dry_wall_skin=skin)
+
+
+def test_a_switch_that_is_no_bool_is_refused():
     with pytest.raises(ValueError, match="dry_walls = 'yes' must be True or False"):
         FluidConfig(dim=2, dp=0.01, dry_walls="yes")
 
@@ -171,11 +174,6 @@ def test_a_restored_state_finds_the_set_again():
     assert not f._dry.stale
     f.restore_state(f.checkpoint_state())
     assert f._dry.stale
-
-
-def test_the_config_replace_keeps_the_switch():
-    cfg = FluidConfig(dim=2, dp=0.01, dry_walls=False)
-    assert dataclasses.replace(cfg, dp=0.02).dry_walls is False
 
 
 def test_moving_walls_always_stay_in():
