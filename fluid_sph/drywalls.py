@@ -135,35 +135,39 @@ def find_dry(x, kind, fx, radius, axis=-1, face_lo=0.0, face_hi=0.0) -> np.ndarr
 
 
 @njit(cache=True)
-def select_keys(x, pid, table, n_state, origin, cell, counts, sel, keys):
-    """The entries of x that enter the rates, in their order, and their cell keys.
+def select_keys(pid, table, n_state, keys, sel):
+    """The entries that enter the rates, in their order, with their cell keys: ``keys``
+    compacted in place.
 
     Args:
-        x: (M, dim) positions of the entries (the state's rows [0, n_state) first), m.
         pid: (n_state,) int64 ids of the state's rows. table: (P,) uint8, 1 for the ids of
-            the dry walls (ids >= P: none is dry).
-        origin (3,) m, cell m, counts (3,): the grid (``neighbours.cell_index``'s).
-        sel, keys: (>= M,) int64, out: sel[:k] the indices of the entries that enter,
-            keys[:k] their linear cell indices.
+            the dry walls (ids >= P: none is dry). n_state: the entries [0, n_state) are the
+            state's rows; the ones past it (images, a halo) always enter.
+        keys: (M,) int64, the linear cell index of every entry
+            (``neighbours.cell_index``); out: keys[:k] those of the entries that enter.
+        sel: (>= M,) int64, out: sel[:k] the indices of the entries that enter.
 
     Returns:
         k, the number of entries that enter.
 
-    One serial pass: as two parallel passes (count, then write, by chunks) it compiled in
-    1.8 s against 0.24 s of CPU (``benchmarks/bench_compile.py --alone drywalls``) and was
-    slower on one thread in a throwaway timing.
+    Serial, and without a branch on the table (a row is written at k, and k moves on when
+    the row enters). The keys come from the parallel ``cell_index`` before: computed in
+    this serial loop (``neighbours.cell_key`` reading the grid's arrays while writing the
+    int64 output), they cost about 30 ns an entry, some 20x the vectorised key of
+    ``cell_index`` (a throwaway timing); the A1 column's coupled step fell from 17.6 to
+    16.0-16.6 ms (``benchmarks/bench_coupled_step.py --dp 0.01 --t-end 0.02``, this form
+    against the one before, in turn).
     """
     p_max = table.shape[0]
-    inv = 1.0 / cell
     k = 0
-    for i in range(x.shape[0]):
+    for i in range(keys.shape[0]):
+        enters = True
         if i < n_state:
             p = pid[i]
-            if p < p_max and table[p] != 0:
-                continue
+            enters = p >= p_max or table[p] == 0
         sel[k] = i
-        keys[k] = neighbours.cell_key(x, i, origin, inv, counts)
-        k += 1
+        keys[k] = keys[i]
+        k += enters
     return k
 
 

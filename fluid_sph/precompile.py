@@ -122,8 +122,8 @@ def step_kernels(dim: int, kernel: str = "cubic", eos_law: str = "gruneisen") ->
         _entry(
             "fluid_sph.drywalls.select_keys",
             drywalls.select_keys,
-            _types(x, idx, np.zeros(n, dtype=np.uint8), 1, v3, 1.0, counts, idx, idx),
-            0.3,
+            _types(idx, np.zeros(n, dtype=np.uint8), 1, idx, idx),
+            0.2,
         ),  # fmt: skip
         _entry(
             "fluid_sph.integrator.predict_velocity",

@@ -500,14 +500,11 @@ class FluidSolver:
             s.drho[out] = 0.0
             s.de[out] = 0.0
         sel = None
-        if dry is None or dry.count == 0:
-            keys = np.empty(nx + nh, dtype=np.int64)
-            neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys[:nx])
-        else:
+        keys = np.empty(nx + nh, dtype=np.int64)
+        neighbours.cell_index(x, grid.origin, grid.cell, grid.counts, keys[:nx])
+        if dry is not None and dry.count:
             sel = np.empty(nx + nh, dtype=np.int64)
-            keys = np.empty(nx + nh, dtype=np.int64)
-            k = drywalls.select_keys(x, self.state.pid, dry.table, n, grid.origin, grid.cell,
-                                     grid.counts, sel, keys)  # fmt: skip
+            k = drywalls.select_keys(self.state.pid, dry.table, n, keys[:nx], sel)
             keys = keys[: k + nh]
         if nh:
             neighbours.cell_index(

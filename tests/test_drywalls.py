@@ -59,15 +59,15 @@ def test_select_keys_leaves_out_the_dry_ids_only():
     table[rng.integers(0, 1500, 700)] = 1
     origin, cell, counts = np.zeros(3), 0.1, np.array([10, 10, 10], dtype=np.int64)
     sel = np.empty(m, np.int64)
-    keys = np.empty(m, np.int64)
-    k = drywalls.select_keys(x, pid, table, n_state, origin, cell, counts, sel, keys)
+    ref = np.empty(m, np.int64)
+    cell_index(x, origin, cell, counts, ref)
+    keys = ref.copy()
+    k = drywalls.select_keys(pid, table, n_state, keys, sel)
     dry_row = np.zeros(m, bool)
     inside = pid < 1500
     dry_row[:n_state][inside] = table[pid[inside]] == 1
     want = np.flatnonzero(~dry_row)
     assert 0 < dry_row.sum() and np.array_equal(sel[:k], want)
-    ref = np.empty(m, np.int64)
-    cell_index(x, origin, cell, counts, ref)
     assert np.array_equal(keys[:k], ref[want])
 
 
