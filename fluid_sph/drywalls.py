@@ -5,8 +5,9 @@ wall farther than one kernel support from every fluid entry has no pair: its sum
 so are its rates (a, drho, de), and its density, energy, pressure and sound speed do not
 change. In a tank most walls are dry (the 3D dam break at dp 0.01 m, t = 0.2 s: the search
 leaves 106,885 of its 135,516 walls out, ``benchmarks/bench_dry_walls.py --t-start 0.2``).
-Left out of the rates' cell list, they cost no key, no place in the sort, no packing, no
-cell in the pair loop's tiles and no written rate. No sum changes: the other
+Left out of the rates' cell list, they cost only their cell key (one vectorised pass over
+every entry, then :func:`select_keys` compacts the keys), and no place in the sort, no
+packing, no cell in the pair loop's tiles and no written rate. No sum changes: the other
 entries keep their cells (the grid is the one of every entry, the dry walls' bounding box
 included, and :func:`fluid_sph.neighbours.grid_for_box` is given every entry's count) and
 their order within a cell (the counting sort is stable), so the rates are the same bit for
