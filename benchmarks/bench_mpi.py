@@ -23,7 +23,7 @@ With ``--alone`` it instead splits the same particles at the cut the ranks would
 this one process (no MPI), and prints the pairs the 3D rates evaluate (serial, each rank with
 its halo, the halo-halo pairs among them) and each rank's solver timed alone against a
 fixed halo, step by step interleaved with the serial solver: the ranks' extra work without
-the second busy core.
+the second busy core. With ``--t-start`` it cuts the serial fluid at that time (below).
 
 With ``--interleaved`` it measures the same speed-up and ceiling in one ``mpiexec -n 2``
 launch, step by step interleaved, so that this VM's drift from launch to launch (up to 30 %)
@@ -42,7 +42,7 @@ Usage::
 
     .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3] [--t-start 0.2]
     .venv/bin/python benchmarks/bench_mpi.py --interleaved [--against DIR] [--dp 0.01] [--steps 60] [--t-start 0.2]
-    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile]
+    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile] [--t-start 0.2]
 
 Run it on an otherwise idle machine: the figures are ratios measured in one run.
 """
@@ -303,6 +303,17 @@ def interleaved(a) -> None:
           f"{per_round:.2f}; goal >= 1.8)")  # fmt: skip
     print(f"this machine's ceiling (2 x alone / both at once): {ceiling:.2f}; the 2-rank "
           f"speed-up is {100 * sp / ceiling:.0f} % of it")  # fmt: skip
+    # the ranks take turns alone (rank 0 in even rounds): consecutive rounds compare the two
+    # vCPUs on almost the same state. A 2-rank step waits for the slower of them, whose
+    # lead moves in spells of seconds that no balance of the work can follow
+    m = ms["alone"].size // 2
+    if m:
+        vcpu = ms["alone"][1 : 2 * m : 2] / ms["alone"][0 : 2 * m : 2]
+        win = [np.median(vcpu[i : i + 25]) for i in range(0, m - 24, 25)]
+        print(f"the two vCPUs: rank 1's serial step over rank 0's, consecutive rounds: median "
+              f"{np.median(vcpu):.3f} (p25-p75 {np.percentile(vcpu, 25):.3f}-"
+              f"{np.percentile(vcpu, 75):.3f})"
+              + (f"; medians of 25-pair windows {min(win):.3f}-{max(win):.3f}" if win else ""))  # fmt: skip
     for k in [q for q in ("this", "other") if q in ms]:
         share = r["comm_s"][k] / (1e-3 * ms[k].sum())
         parts = "; ".join(
@@ -404,6 +415,9 @@ def alone(a) -> None:
                                domain_hi=tuple(built.domain_hi), threads=1)  # fmt: skip
     full = FluidSolver(cfg1, built.state)
     full.c_ref = built.c_ref
+    if a.start:  # the serial fluid at --t-start, cut where the ranks would cut it there
+        full.restore_state(_load_start(a.start))
+        print(f"from t = {full.time:.4f} s")
     full.update_eos()
     s, support = full.state, full.cfg.support
     # the cut DistributedFluid takes on 2 ranks (the same histogram, without the reductions)
@@ -421,6 +435,8 @@ def alone(a) -> None:
                          kind=s.kind[near].copy())  # fmt: skip
         local = FluidSolver(cfg1, _subset(s, mine))
         local.c_ref = full.c_ref
+        if local._dry is not None:  # as DistributedFluid: the walls near a face stay in
+            local._dry.set_faces(0, lo, hi)
         local.set_halo_provider(lambda *_, h=halo: h)  # a halo frozen at the start
         ranks.append((local, mine, near))
     serial_pairs, _ = _count_pairs(s.x, s.kind, s.n, support)
@@ -544,12 +560,10 @@ def main() -> None:
         else:
             worker(a)
         return
+    a.start = start_state(a)
     if a.alone:
-        if a.t_start:
-            ap.error(f"--t-start = {a.t_start} is not for --alone (it starts at t = 0)")
         alone(a)
         return
-    a.start = start_state(a)
     if a.interleaved:
         interleaved(a)
         return

@@ -20,9 +20,19 @@ prints each rank's milliseconds a step in:
 
 A wait on one rank that the other does not have is the imbalance of the stretch before it.
 
+Then, for the stretch from the start of a step to the time step's reduction (``before halo``
++ ``halo`` + ``rates``), step by step: the ranks' mean difference (an imbalance a balance of
+the work could remove) against the mean of each step's difference (which also holds each
+step's own jitter), and what the slower rank of each step costs over the ranks' mean (the
+waits at that reduction, on 2 ranks).
+
+With ``--window N`` it also prints, every N steps, each rank's rates and its passes
+(``before halo`` + ``advance``) over those N steps, ms a step: how the balance moves within
+one launch.
+
 Usage::
 
-    .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/bench_mpi_phases.py [--dp 0.01] [--steps 100] [--t-start 0.2] [--boundary-weight 0.1]
+    .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/bench_mpi_phases.py [--dp 0.01] [--steps 100] [--t-start 0.2] [--boundary-weight 0.1] [--window 50]
 """
 
 from __future__ import annotations
@@ -46,6 +56,7 @@ def _parse(argv):
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--t-start", type=float, default=0.0, help="s; 0: a fresh start")
     ap.add_argument("--boundary-weight", type=float, default=BOUNDARY_WEIGHT)
+    ap.add_argument("--window", type=int, default=0, help="steps a window (0: none)")
     a = ap.parse_args(argv)
     if not 0.004 <= a.dp <= 0.1:
         ap.error(f"--dp = {a.dp} m is outside [0.004, 0.1]")
@@ -53,6 +64,8 @@ def _parse(argv):
         ap.error(f"--steps = {a.steps} must be >= 1")
     if a.t_start < 0:
         ap.error(f"--t-start = {a.t_start} s must be >= 0")
+    if a.window < 0:
+        ap.error(f"--window = {a.window} must be >= 0 steps (0: no windows)")
     return a
 
 
@@ -138,11 +151,33 @@ def main(argv=None) -> None:
     spent.clear()
     comm.Barrier()
     t0 = clock()
-    for _ in range(a.steps):
+    last = (0.0, 0.0)
+    stretch = np.empty(a.steps)  # s, each step's start to its time step's reduction
+
+    def to_dt():
+        return spent.get("before halo", 0.0) + spent.get("halo", 0.0) + spent.get("rates", 0.0)
+
+    for i in range(a.steps):
+        s0 = to_dt()
         step()
+        stretch[i] = to_dt() - s0
+        if a.window and (i + 1) % a.window == 0:
+            now = (
+                spent.get("rates", 0.0),
+                spent.get("before halo", 0.0) + spent.get("advance", 0.0),
+            )
+            ms = [1e3 * (q - p) / a.window for q, p in zip(now, last, strict=True)]
+            last = now
+            got = comm.gather(ms, root=0)
+            if comm.rank == 0:
+                print(f"steps {i + 2 - a.window}-{i + 1}: rates "
+                      + " / ".join(f"{g[0]:.2f}" for g in got) + " ms, passes "
+                      + " / ".join(f"{g[1]:.2f}" for g in got) + " ms (rank 0 / rank 1 ...)",
+                      flush=True)  # fmt: skip
     comm.Barrier()
     wall = (clock() - t0) / a.steps
     rows = comm.gather({k: 1e3 * v / a.steps for k, v in spent.items()}, root=0)
+    stretches = comm.gather(1e3 * stretch, root=0)
     counts = comm.gather((int(np.count_nonzero(fluid.state.kind == 0)), fluid.state.n), root=0)
     if comm.rank == 0:
         from fsi.dryrun import cpu_model
@@ -155,6 +190,13 @@ def main(argv=None) -> None:
         print(f"{'ms a step':16s}" + "".join(f"{'rank ' + str(r):>10s}" for r in range(comm.size)))
         for k in order:
             print(f"{k:16s}" + "".join(f"{r.get(k, 0.0):10.2f}" for r in rows))
+        st = np.array(stretches)  # (ranks, steps), ms
+        means = st.mean(axis=1)
+        print("to the time step's reduction (before halo + halo + rates), ms a step: means "
+              + " / ".join(f"{q:.2f}" for q in means)
+              + f"; their spread {means.max() - means.min():.2f}, each step's spread "
+              f"{np.mean(st.max(axis=0) - st.min(axis=0)):.2f} on average; the slower rank "
+              f"over the ranks' mean {np.mean(st.max(axis=0)) - means.mean():.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ def test_interleaved_against_a_copy_of_this_tree(tmp_path):
              "--warmup", "1", "--against-weight", "0.2")  # fmt: skip
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     for line in ("serial solver, one rank alone", "2 ranks x 1 thread, this tree",
-                 "speed-up 1 -> 2 ranks", "other / this per round",
+                 "speed-up 1 -> 2 ranks", "other / this per round", "the two vCPUs:",
                  f"(boundary weight 0.2 against {BOUNDARY_WEIGHT:g})"):  # fmt: skip
         assert line in r.stdout, r.stdout
 
@@ -45,5 +45,11 @@ def test_bad_input_is_refused(tmp_path):
     assert r.returncode == 2 and "--against-weight = 0.2 needs --against" in r.stderr
     r = _run("--t-start", "-1")
     assert r.returncode == 2 and "--t-start = -1.0 is outside [0, 3] s" in r.stderr
-    r = _run("--alone", "--t-start", "0.1")
-    assert r.returncode == 2 and "is not for --alone" in r.stderr
+
+
+def test_alone_from_a_developed_flow():
+    """--alone --t-start cuts the serial fluid at that time (its start state made once
+    under results/bench_mpi/), not the fresh start."""
+    r = _run("--alone", "--dp", "0.05", "--steps", "2", "--warmup", "1", "--t-start", "0.02")
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "from t = 0.02" in r.stdout and "the ranks' work is" in r.stdout, r.stdout
