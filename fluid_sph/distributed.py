@@ -1041,6 +1041,7 @@ class DistributedFluid:
             "particles_per_rank_min_max_over_run": [int(self.counts_min), int(self.counts_max)],
             "rebalances": int(self.rebalances),
             "rebalance_threshold": self.rebalance_threshold,
+            "rebalance_interval": self.rebalance_interval,
             "halo_particles_mean_per_rank": halo_mean,
             "communication_time_s_max_rank": comm_max,
             # of which (each the slowest rank's): the halo exchange and the migration

@@ -99,7 +99,11 @@ def _distribute(scene: Scene) -> str:
         return "replicated: the fluid is not a fluid_sph FluidSolver"
     from fluid_sph.distributed import DistributedFluid
 
-    scene.fluid = DistributedFluid(scene.fluid, _world())
+    # the balance's settings are scene parameters (common.fluid_params), so that a restart
+    # takes the checkpoint's and continues bit for bit; a scene without them, the defaults
+    balance = {k: scene.params[k] for k in ("rebalance_threshold", "rebalance_interval")
+               if k in scene.params}  # fmt: skip
+    scene.fluid = DistributedFluid(scene.fluid, _world(), **balance)
     return "distributed"
 
 

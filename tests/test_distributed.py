@@ -698,6 +698,28 @@ def test_restart_on_two_ranks_is_bit_identical_and_on_one_agrees(tmp_path):
     _assert_histories_agree(_history(tmp_path / "straight"), _history(tmp_path / "to_one"), 1e-9)
 
 
+def test_the_balance_settings_reach_the_ranks_and_a_restart_keeps_them(tmp_path):
+    """`--set rebalance_threshold= / rebalance_interval=` (scene parameters) set the ranks'
+    balance: with 1 % every 5 steps the cuts of a 2D dam break move more often than with the
+    defaults (10 % every 20 steps), and a run stopped and restarted on 2
+    ranks takes them from its checkpoint: the same history.csv byte for byte as the run in
+    one go, though the cuts moved across the stop."""
+    base = ["run", "dam-break", "--dp", "0.02", "--t-end", "0.2", "--set", "snapshot_times=none"]
+    default = _fsi(base, tmp_path / "default", 2)
+    assert default["distributed"]["rebalance_threshold"] == 0.1
+    args = [*base, "--set", "rebalance_threshold=0.01", "--set", "rebalance_interval=5"]
+    straight = _fsi(args, tmp_path / "straight", 2)
+    d = straight["distributed"]
+    assert d["rebalance_threshold"] == 0.01 and d["rebalance_interval"] == 5
+    assert d["rebalances"] > default["distributed"]["rebalances"] + 1
+    assert straight["parameters"]["rebalance_threshold"] == 0.01
+    first = _fsi([*args, "--stop-at", "0.1"], tmp_path / "split", 2)
+    assert 0 < first["distributed"]["rebalances"] < d["rebalances"]
+    _fsi(["run", "--restart", str(tmp_path / "split")], tmp_path / "split", 2)
+    ref = (tmp_path / "straight" / "history.csv").read_bytes()
+    assert (tmp_path / "split" / "history.csv").read_bytes() == ref
+
+
 def test_an_error_on_one_rank_ends_both(tmp_path):
     """A run whose guard trips on one rank only ends on both with the diagnosis (exit 3, a
     hang would time out): a 2D dam break allowed only 0.1 % density change stops on the

@@ -111,6 +111,24 @@ def fluid_params(
             low_open=True,
             high=10.0,
         ),  # fmt: skip
+        Param(
+            "rebalance_threshold",
+            0.1,
+            "-",
+            "MPI runs: move the slab cuts when the ranks' balance weights differ by more "
+            "than this, max / mean - 1 (fluid_sph.distributed; one process: unused)",
+            low=0.0,
+            low_open=True,
+            high=10.0,
+        ),  # fmt: skip
+        Param(
+            "rebalance_interval",
+            20,
+            "steps",
+            "MPI runs: steps between two checks of the ranks' balance",
+            low=1,
+            high=10**9,
+        ),  # fmt: skip
         Param("rho0", 1000.0, "kg/m^3", "reference density", low=1.0, high=2e4),
         Param("gravity", 9.81, "m/s^2", "gravitational acceleration", low=0.0, high=100.0),
         Param(
