@@ -82,6 +82,9 @@ from .state import ParticleState, room
 #: 27.0 / 25.5 with 0.05; ``bench_mpi.py --interleaved --against /work/main
 #: --boundary-weight 0.05 --against-weight 0.1`` read 1.025 per round, 0.03 against 0.05 0.997
 BOUNDARY_WEIGHT = 0.05
+#: the defaults of the balance checks (DistributedFluid; fsi's scene parameters of the same names)
+REBALANCE_THRESHOLD = 0.1
+REBALANCE_INTERVAL = 20
 
 __all__ = [
     "HaloBatch",
@@ -260,8 +263,8 @@ class DistributedFluid:
         solver: FluidSolver,
         comm,
         axis: int | None = None,
-        rebalance_threshold: float = 0.1,
-        rebalance_interval: int = 20,
+        rebalance_threshold: float = REBALANCE_THRESHOLD,
+        rebalance_interval: int = REBALANCE_INTERVAL,
         threads: int | None = None,
         cuts=None,
         boundary_weight: float = BOUNDARY_WEIGHT,

@@ -720,6 +720,14 @@ def test_the_balance_settings_reach_the_ranks_and_a_restart_keeps_them(tmp_path)
     assert (tmp_path / "split" / "history.csv").read_bytes() == ref
 
 
+def test_the_scenes_balance_defaults_are_the_fluids():
+    from fluid_sph import distributed
+    from fsi.scenes import common
+
+    assert common.REBALANCE_THRESHOLD == distributed.REBALANCE_THRESHOLD
+    assert common.REBALANCE_INTERVAL == distributed.REBALANCE_INTERVAL
+
+
 def test_an_error_on_one_rank_ends_both(tmp_path):
     """A run whose guard trips on one rank only ends on both with the diagnosis (exit 3, a
     hang would time out): a 2D dam break allowed only 0.1 % density change stops on the

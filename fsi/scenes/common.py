@@ -13,6 +13,11 @@ from ..params import Param, ParameterError
 
 #: Gruneisen defaults, Table 1 (E0 read as energy per unit volume, see fluid_sph.eos)
 GRUNEISEN_E0 = 3.072e5
+#: the balance checks of an MPI run: fluid_sph.distributed's defaults (REBALANCE_*; not
+#: imported from there, which would cost every scene's import that module's 20 ms;
+#: tests/test_distributed.py holds the two equal)
+REBALANCE_THRESHOLD = 0.1
+REBALANCE_INTERVAL = 20
 
 
 def fluid_params(
@@ -124,6 +129,24 @@ def fluid_params(
         Param(
             "rebalance_interval",
             20,
+            "steps",
+            "MPI runs: steps between two checks of the ranks' balance",
+            low=1,
+            high=10**9,
+        ),  # fmt: skip
+        Param(
+            "rebalance_threshold",
+            REBALANCE_THRESHOLD,
+            "-",
+            "MPI runs: move the slab cuts when the ranks' balance weights differ by more "
+            "than this, max / mean - 1 (fluid_sph.distributed; one process: unused)",
+            low=0.0,
+            low_open=True,
+            high=10.0,
+        ),  # fmt: skip
+        Param(
+            "rebalance_interval",
+            REBALANCE_INTERVAL,
             "steps",
             "MPI runs: steps between two checks of the ranks' balance",
             low=1,
