@@ -75,8 +75,9 @@ def worker(args) -> None:
     n_total = fluid.state.n
     if args.mode == "distributed":
         fluid = DistributedFluid(
-            fluid, comm, threads=args.threads, boundary_weight=args.boundary_weight
-        )
+            fluid, comm, threads=args.threads, boundary_weight=args.boundary_weight,
+            rebalance_threshold=args.rebalance_threshold,
+        )  # fmt: skip
     if args.start:
         fluid.restore_state(_load_start(args.start))
     # the plain solver runs NUMBA_NUM_THREADS threads, which launch() sets to args.threads
@@ -209,12 +210,16 @@ def interleaved_worker(args) -> None:
     serial = FluidSolver(cfg1, built.state)
     serial.c_ref = built.c_ref
     fluids = {"this": DistributedFluid(build(), comm, threads=1,
-                                       boundary_weight=args.boundary_weight)}  # fmt: skip
+                                       boundary_weight=args.boundary_weight,
+                                       rebalance_threshold=args.rebalance_threshold)}  # fmt: skip
     if args.against:
         other = _other_distributed(args.against)
         w_other = args.boundary_weight if args.against_weight is None else args.against_weight
+        t_other = (args.rebalance_threshold if args.against_threshold is None
+                   else args.against_threshold)  # fmt: skip
         fluids["other"] = other.DistributedFluid(build(), comm, threads=1,
-                                                 boundary_weight=w_other)  # fmt: skip
+                                                 boundary_weight=w_other,
+                                                 rebalance_threshold=t_other)  # fmt: skip
     if args.start:
         d = _load_start(args.start)
         serial.restore_state(d)
@@ -265,9 +270,10 @@ def interleaved_worker(args) -> None:
                     part_s[name][q] = None
                 elif part_s[name][q] is not None:
                     part_s[name][q] += comm.allreduce(spent - p0[q], op=MPI.MAX)
+    rebalances = {k: int(getattr(f, "rebalances", -1)) for k, f in fluids.items()}
     if comm.rank == 0:
         out = {"ms": ms, "comm_s": comm_s, "part_s": part_s, "particles": serial.state.n,
-               "t_end": fluids["this"].time}  # fmt: skip
+               "t_end": fluids["this"].time, "rebalances": rebalances}  # fmt: skip
         print("RESULT " + json.dumps(out), flush=True)
 
 
@@ -280,6 +286,8 @@ def interleaved(a) -> None:
         cmd += ["--against", str(_other_file(a.against).parents[1])]
         if a.against_weight is not None:
             cmd += ["--against-weight", str(a.against_weight)]
+        if a.against_threshold is not None:
+            cmd += ["--against-threshold", str(a.against_threshold)]
     r = _result(cmd, *_run(cmd, env))
     ms = {k: np.array(v) for k, v in r["ms"].items()}
     n = a.steps
@@ -291,7 +299,10 @@ def interleaved(a) -> None:
              "this": "2 ranks x 1 thread, this tree",
              "other": f"2 ranks x 1 thread, {a.against}"
                       + ("" if a.against_weight is None else
-                         f" (boundary weight {a.against_weight:g} against {a.boundary_weight:g})")}  # fmt: skip
+                         f" (boundary weight {a.against_weight:g} against {a.boundary_weight:g})")
+                      + ("" if a.against_threshold is None else
+                         f" (rebalance threshold {a.against_threshold:g} against "
+                         f"{a.rebalance_threshold:g})")}  # fmt: skip
     for k, v in ms.items():
         p25, p50, p75 = np.percentile(v, [25, 50, 75])
         print(f"  {names[k]:52s} {p50:7.1f} ms/step (p25-p75 {p25:.1f}-{p75:.1f})")
@@ -320,7 +331,8 @@ def interleaved(a) -> None:
             f"{q} {1e3 * v / n:.2f} ms a step" for q, v in r["part_s"][k].items() if v is not None
         )
         print(f"communication share of a step ({k}; slowest rank, waiting included): "
-              f"{100 * share:.1f} %" + (f" ({parts})" if parts else ""))  # fmt: skip
+              f"{100 * share:.1f} %" + (f" ({parts})" if parts else "")
+              + f"; the cuts moved {r['rebalances'][k]} times")  # fmt: skip
     if "other" in ms:
         ratio = ms["other"] / ms["this"]
         p25, p50, p75 = np.percentile(ratio, [25, 50, 75])
@@ -475,7 +487,8 @@ def _command(ranks: int, threads: int, mode: str, a) -> tuple[list[str], dict]:
     exe = pathlib.Path(sys.executable).with_name("mpiexec")
     cmd = [str(exe), "-n", str(ranks), sys.executable, __file__, "--worker", "--mode", mode,
            "--threads", str(threads), "--dp", str(a.dp), "--steps", str(a.steps),
-           "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight)]  # fmt: skip
+           "--warmup", str(a.warmup), "--boundary-weight", str(a.boundary_weight),
+           "--rebalance-threshold", str(a.rebalance_threshold)]  # fmt: skip
     if a.start:
         cmd += ["--start", a.start]
     return cmd, dict(os.environ, NUMBA_NUM_THREADS=str(threads))
@@ -525,6 +538,11 @@ def main() -> None:
     ap.add_argument("--against-weight", type=float, default=None, metavar="W",
                     help="with --against: that tree's boundary weight (default --boundary-weight; "
                     "--against this very tree then compares two weights)")  # fmt: skip
+    ap.add_argument("--rebalance-threshold", type=float, default=None, metavar="T",
+                    help="the distributed fluid's rebalance threshold (default the module's)")  # fmt: skip
+    ap.add_argument("--against-threshold", type=float, default=None, metavar="T",
+                    help="with --against: that tree's rebalance threshold (default "
+                    "--rebalance-threshold; --against this very tree then compares two)")  # fmt: skip
     ap.add_argument("--t-start", type=float, default=0.0,
                     help="start every configuration from the serial fluid at this time, s "
                     "(made once into results/bench_mpi/, then reused): a developed flow, "
@@ -538,6 +556,16 @@ def main() -> None:
         from fluid_sph.distributed import BOUNDARY_WEIGHT
 
         a.boundary_weight = BOUNDARY_WEIGHT
+    if a.rebalance_threshold is None:
+        from fluid_sph.distributed import REBALANCE_THRESHOLD
+
+        a.rebalance_threshold = REBALANCE_THRESHOLD
+    for name in ("rebalance_threshold", "against_threshold"):
+        t = getattr(a, name)
+        if t is not None and not (np.isfinite(t) and 0.0 < t <= 10.0):
+            ap.error(f"--{name.replace('_', '-')} = {t} is outside (0, 10]")
+    if a.against_threshold is not None and a.against is None:
+        ap.error(f"--against-threshold = {a.against_threshold} needs --against")
     if a.profile and not a.alone:
         ap.error("--profile = True needs --alone (it profiles the ranks' solvers in one process)")
     if a.against is not None and not (a.interleaved or a.worker):

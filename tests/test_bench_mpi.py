@@ -22,11 +22,12 @@ def test_interleaved_against_a_copy_of_this_tree(tmp_path):
     shutil.copytree(ROOT / "fluid_sph", tmp_path / "fluid_sph",
                     ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
     r = _run("--interleaved", "--against", str(tmp_path), "--dp", "0.05", "--steps", "4",
-             "--warmup", "1", "--against-weight", "0.2")  # fmt: skip
+             "--warmup", "1", "--against-weight", "0.2", "--against-threshold", "0.05")  # fmt: skip
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     for line in ("serial solver, one rank alone", "2 ranks x 1 thread, this tree",
                  "speed-up 1 -> 2 ranks", "other / this per round", "the two vCPUs:",
-                 f"(boundary weight 0.2 against {BOUNDARY_WEIGHT:g})"):  # fmt: skip
+                 f"(boundary weight 0.2 against {BOUNDARY_WEIGHT:g})",
+                 "(rebalance threshold 0.05 against 0.1)", "the cuts moved"):  # fmt: skip
         assert line in r.stdout, r.stdout
 
 
@@ -43,6 +44,10 @@ def test_bad_input_is_refused(tmp_path):
     assert r.returncode == 2 and "--boundary-weight = 1.5 is outside [0, 1]" in r.stderr
     r = _run("--against-weight", "0.2")
     assert r.returncode == 2 and "--against-weight = 0.2 needs --against" in r.stderr
+    r = _run("--rebalance-threshold", "0")
+    assert r.returncode == 2 and "--rebalance-threshold = 0.0 is outside (0, 10]" in r.stderr
+    r = _run("--against-threshold", "0.05")
+    assert r.returncode == 2 and "--against-threshold = 0.05 needs --against" in r.stderr
     r = _run("--t-start", "-1")
     assert r.returncode == 2 and "--t-start = -1.0 is outside [0, 3] s" in r.stderr
 
