@@ -114,8 +114,14 @@ def resolve(params: list[Param], overrides: dict[str, Any]) -> dict[str, Any]:
 
     Raises:
         ParameterError: an unknown name (listing the known ones) or a value out of range.
+        ValueError: a name declared twice (a scene's own error: the later one would hide
+            the earlier from the overrides but not from the listing).
     """
     by_name = {p.name: p for p in params}
+    if len(by_name) != len(params):
+        names = [p.name for p in params]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"parameter(s) {', '.join(repr(n) for n in twice)} declared twice")
     unknown = [k for k in overrides if k not in by_name]
     if unknown:
         raise ParameterError(

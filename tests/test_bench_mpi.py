@@ -7,7 +7,7 @@ import sys
 
 from _mpi import ROOT, mpiexec
 
-from fluid_sph.distributed import BOUNDARY_WEIGHT
+from fluid_sph.distributed import BOUNDARY_WEIGHT, REBALANCE_THRESHOLD
 
 SCRIPT = ROOT / "benchmarks" / "bench_mpi.py"
 
@@ -27,7 +27,7 @@ def test_interleaved_against_a_copy_of_this_tree(tmp_path):
     for line in ("serial solver, one rank alone", "2 ranks x 1 thread, this tree",
                  "speed-up 1 -> 2 ranks", "other / this per round", "the two vCPUs:",
                  f"(boundary weight 0.2 against {BOUNDARY_WEIGHT:g})",
-                 "(rebalance threshold 0.05 against 0.1)", "the cuts moved"):  # fmt: skip
+                 f"(rebalance threshold 0.05 against {REBALANCE_THRESHOLD:g})", "the cuts moved"):  # fmt: skip
         assert line in r.stdout, r.stdout
 
 

@@ -23,6 +23,19 @@ def test_list_names_every_registered_scene(capsys):
     assert len(out.strip().splitlines()) == len(scenes.available())
 
 
+def test_every_scene_declares_each_parameter_once():
+    """A name declared twice (e.g. a shared list extended by hand) would be listed twice by
+    `fsi show` and set only once; resolve refuses it, and no registered scene has one."""
+    from fsi.params import Param, resolve
+
+    for name in scenes.available():
+        names = [p.name for p in scenes.get(name).PARAMS]
+        assert len(names) == len(set(names)), name
+    twice = [Param("dp", 0.01, "m", "spacing"), Param("dp", 0.02, "m", "spacing")]
+    with pytest.raises(ValueError, match="'dp' declared twice"):
+        resolve(twice, {})
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [

@@ -118,24 +118,6 @@ def fluid_params(
         ),  # fmt: skip
         Param(
             "rebalance_threshold",
-            0.1,
-            "-",
-            "MPI runs: move the slab cuts when the ranks' balance weights differ by more "
-            "than this, max / mean - 1 (fluid_sph.distributed; one process: unused)",
-            low=0.0,
-            low_open=True,
-            high=10.0,
-        ),  # fmt: skip
-        Param(
-            "rebalance_interval",
-            20,
-            "steps",
-            "MPI runs: steps between two checks of the ranks' balance",
-            low=1,
-            high=10**9,
-        ),  # fmt: skip
-        Param(
-            "rebalance_threshold",
             REBALANCE_THRESHOLD,
             "-",
             "MPI runs: move the slab cuts when the ranks' balance weights differ by more "
