@@ -24,6 +24,9 @@ this one process (no MPI), and prints the pairs the 3D rates evaluate (serial, e
 its halo, the halo-halo pairs among them) and each rank's solver timed alone against a
 fixed halo, step by step interleaved with the serial solver: the ranks' extra work without
 the second busy core. With ``--t-start`` it cuts the serial fluid at that time (below).
+``--halo-cost`` also steps each rank's solver with no halo at all (its rates then lack the
+pairs across the cut: a cost measure, not a solution) in the same rounds, and prints what
+each halo costs against the serial's step.
 
 With ``--interleaved`` it measures the same speed-up and ceiling in one ``mpiexec -n 2``
 launch, step by step interleaved, so that this VM's drift from launch to launch (up to 30 %)
@@ -42,7 +45,7 @@ Usage::
 
     .venv/bin/python benchmarks/bench_mpi.py [--dp 0.01] [--steps 40] [--warmup 5] [--repeat 3] [--t-start 0.2]
     .venv/bin/python benchmarks/bench_mpi.py --interleaved [--against DIR] [--dp 0.01] [--steps 60] [--t-start 0.2]
-    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile] [--t-start 0.2]
+    .venv/bin/python benchmarks/bench_mpi.py --alone [--dp 0.01] [--steps 60] [--profile] [--t-start 0.2] [--halo-cost]
 
 Run it on an otherwise idle machine: the figures are ratios measured in one run.
 """
@@ -403,11 +406,17 @@ def _profile(solvers, steps: int, names) -> None:
         tabs.append(tab)
     keys = sorted(set().union(*tabs), key=lambda k: -sum(t.get(k, 0.0) for t in tabs))[:10]
     print(f"  cProfile self time, ms a step ({steps} steps each, interleaved):")
-    print(f"    {'function':48s} " + " ".join(f"{n:>8s}" for n in names) + "  ranks - serial")
+    print(
+        f"    {'function':48s} "
+        + " ".join(f"{n:>8s}" for n in names)
+        + "  ranks - serial (ranks 0 and 1)"
+    )
     for k in keys:
         v = [t.get(k, 0.0) for t in tabs]
         print(
-            f"    {k[:48]:48s} " + " ".join(f"{x:8.2f}" for x in v) + f"  {sum(v[1:]) - v[0]:+8.2f}"
+            f"    {k[:48]:48s} "
+            + " ".join(f"{x:8.2f}" for x in v)
+            + f"  {sum(v[1:3]) - v[0]:+8.2f}"
         )
 
 
@@ -450,12 +459,18 @@ def alone(a) -> None:
         if local._dry is not None:  # as DistributedFluid: the walls near a face stay in
             local._dry.set_faces(0, lo, hi)
         local.set_halo_provider(lambda *_, h=halo: h)  # a halo frozen at the start
-        ranks.append((local, mine, near))
+        bare = None
+        if a.halo_cost:  # the same rank with no halo: its rates lack the cut's pairs
+            bare = FluidSolver(cfg1, _subset(s, mine))
+            bare.c_ref = full.c_ref
+            if bare._dry is not None:
+                bare._dry.set_faces(0, lo, hi)
+        ranks.append((local, mine, near, bare))
     serial_pairs, _ = _count_pairs(s.x, s.kind, s.n, support)
     print(f"cut at x = {cut:.4f} m (boundary weight {a.boundary_weight})")
     print(f"pairs the 3D rates evaluate (wall-wall left out): serial {serial_pairs:,}")
     tot = 0
-    for r, (_, mine, near) in enumerate(ranks):
+    for r, (_, mine, near, _) in enumerate(ranks):
         x = np.concatenate([s.x[mine], s.x[near]])
         kind = np.concatenate([s.kind[mine], s.kind[near]])
         pairs, hh = _count_pairs(x, kind, mine.size, support)
@@ -464,7 +479,7 @@ def alone(a) -> None:
               f"{hh:,} of them halo-halo (skipped)")  # fmt: skip
     print(f"  both ranks: {tot:,} pairs evaluated, {100 * (tot / serial_pairs - 1):+.1f} % "
           "against serial (the pairs across the cut are evaluated on both ranks)")  # fmt: skip
-    solvers = [full] + [r[0] for r in ranks]
+    solvers = [full] + [r[0] for r in ranks] + [r[3] for r in ranks if r[3] is not None]
     for f in solvers:
         for _ in range(a.warmup):
             f.step()
@@ -475,11 +490,19 @@ def alone(a) -> None:
             f.step()
             ms[k].append(1e3 * (time.perf_counter() - t0))
     for q in (25, 50):
-        se, r0, r1 = (np.percentile(m, q) for m in ms)
+        se, r0, r1 = (np.percentile(m, q) for m in ms[:3])
         print(f"  p{q} of {a.steps} steps: serial {se:.1f} ms, rank 0 alone {r0:.1f} ms, rank 1 "
               f"alone {r1:.1f} ms: the ranks' work is {(r0 + r1) / se:.3f} x the serial's")  # fmt: skip
+        if a.halo_cost:
+            b0, b1 = (np.percentile(m, q) for m in ms[3:])
+            print(f"    without their halos: rank 0 {b0:.1f} ms, rank 1 {b1:.1f} ms, "
+                  f"{(b0 + b1) / se:.3f} x the serial's; the halos cost "
+                  + ", ".join(f"rank {r} {h - b:+.1f} ms ({100 * (h - b) / se:+.1f} % of the "
+                              f"serial's step, {ranks[r][2].size:,} entries)"
+                              for r, (h, b) in enumerate(((r0, b0), (r1, b1)))))  # fmt: skip
     if a.profile:
-        _profile(solvers, a.steps, ("serial", "rank 0", "rank 1"))
+        names = ("serial", "rank 0", "rank 1", "r0 bare", "r1 bare")[: len(solvers)]
+        _profile(solvers, a.steps, names)
 
 
 def _command(ranks: int, threads: int, mode: str, a) -> tuple[list[str], dict]:
@@ -531,6 +554,8 @@ def main() -> None:
                     help="the ranks' work in one process: pair counts, each rank timed alone")  # fmt: skip
     ap.add_argument("--profile", action="store_true",
                     help="with --alone: cProfile self times of the serial and each rank's step")  # fmt: skip
+    ap.add_argument("--halo-cost", action="store_true",
+                    help="with --alone: also each rank without its halo, in the same rounds")  # fmt: skip
     ap.add_argument("--interleaved", action="store_true",
                     help="serial, both-at-once and 2-rank steps interleaved in one launch")  # fmt: skip
     ap.add_argument("--against", default=None, metavar="DIR",
@@ -568,6 +593,8 @@ def main() -> None:
         ap.error(f"--against-threshold = {a.against_threshold} needs --against")
     if a.profile and not a.alone:
         ap.error("--profile = True needs --alone (it profiles the ranks' solvers in one process)")
+    if a.halo_cost and not a.alone:
+        ap.error("--halo-cost = True needs --alone (it times the ranks' solvers in one process)")
     if a.against is not None and not (a.interleaved or a.worker):
         ap.error(f"--against = {a.against!r} needs --interleaved")
     for name in ("boundary_weight", "against_weight"):

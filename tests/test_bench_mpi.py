@@ -50,11 +50,16 @@ def test_bad_input_is_refused(tmp_path):
     assert r.returncode == 2 and "--against-threshold = 0.05 needs --against" in r.stderr
     r = _run("--t-start", "-1")
     assert r.returncode == 2 and "--t-start = -1.0 is outside [0, 3] s" in r.stderr
+    r = _run("--halo-cost")
+    assert r.returncode == 2 and "--halo-cost = True needs --alone" in r.stderr
 
 
 def test_alone_from_a_developed_flow():
     """--alone --t-start cuts the serial fluid at that time (its start state made once
-    under results/bench_mpi/), not the fresh start."""
-    r = _run("--alone", "--dp", "0.05", "--steps", "2", "--warmup", "1", "--t-start", "0.02")
+    under results/bench_mpi/), not the fresh start; --halo-cost adds each rank without its
+    halo."""
+    r = _run("--alone", "--dp", "0.05", "--steps", "2", "--warmup", "1", "--t-start", "0.02",
+             "--halo-cost")  # fmt: skip
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "from t = 0.02" in r.stdout and "the ranks' work is" in r.stdout, r.stdout
+    assert "without their halos: rank 0" in r.stdout and "the halos cost rank 0" in r.stdout
