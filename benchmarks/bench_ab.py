@@ -22,6 +22,11 @@ scene is built with this tree's ``fsi`` (``fsi.api.build_scene``) and stepped
 (walls, symmetry images and all) are what both trees then get. The block is all fluid in a
 cube; a scene's walls, images and free surface may weigh differently (README).
 
+``--rank R`` times the rates of rank R (0 or 1) of the 3D dam break split over 2 ranks as
+``bench_mpi.py --alone`` splits it (``--dp``, ``--t-start``: the same start states), with
+its halo frozen at the cut, after ``--warm-steps`` steps of that rank's solver: an A/B of a
+change to the rates where another rank's halo enters them.
+
 Usage::
 
     git worktree add /tmp/old <rev>   # or git clone . /tmp/old && git -C /tmp/old checkout <rev>
@@ -29,6 +34,8 @@ Usage::
                                             [--rounds 20] [--n 54] [--n2d 400]
     .venv/bin/python benchmarks/bench_ab.py --against /tmp/old --scene dam-break-column
                                             --set dp=0.01 [--warm-steps 3]
+    .venv/bin/python benchmarks/bench_ab.py --against /tmp/old --rank 1 [--dp 0.01]
+                                            [--t-start 0.2] [--threads 1]
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import atexit
 import importlib
 import importlib.util
 import inspect
+import math
 import os
 import pathlib
 import shutil
@@ -64,7 +72,13 @@ def _parse(argv):
     ap.add_argument("--scene", default=None, help="time this scene's rates, not the block")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="--scene: a scene parameter (repeatable)")  # fmt: skip
-    ap.add_argument("--warm-steps", type=int, default=3, help="--scene: steps before timing")
+    ap.add_argument("--warm-steps", type=int, default=3,
+                    help="--scene, --rank: steps before timing")  # fmt: skip
+    ap.add_argument("--rank", type=int, default=None, choices=(0, 1),
+                    help="time this rank's rates of the 3D dam break on 2 ranks, its halo in")  # fmt: skip
+    ap.add_argument("--dp", type=float, default=0.01, help="--rank: particle spacing, m")
+    ap.add_argument("--t-start", type=float, default=0.0,
+                    help="--rank: cut the serial fluid at this time, s (bench_mpi.py's)")  # fmt: skip
     a = ap.parse_args(argv)
     if a.rounds < 3:
         ap.error(f"--rounds = {a.rounds}: at least 3 are needed for a median and quartiles")
@@ -76,19 +90,36 @@ def _parse(argv):
         ap.error(f"--warm-steps = {a.warm_steps} is outside the allowed range: >= 1 step")
     if a.set and a.scene is None:
         ap.error("--set is a scene parameter: give --scene too")
+    if a.rank is not None and a.scene is not None:
+        ap.error(f"--rank = {a.rank} and --scene = {a.scene!r}: give one")
+    if not (math.isfinite(a.dp) and 0.004 <= a.dp <= 0.1):
+        ap.error(f"--dp = {a.dp} is outside the allowed range [0.004, 0.1] m")
+    if not (math.isfinite(a.t_start) and 0.0 <= a.t_start <= 3.0):
+        ap.error(f"--t-start = {a.t_start} is outside the allowed range [0, 3] s")
+    if a.rank is None and (a.dp != 0.01 or a.t_start != 0.0):
+        ap.error("--dp and --t-start choose the split of --rank: give --rank too")
     return a
 
 
 def scene_rates_args(name: str, sets: list[str], steps: int):
     """(description, the arguments of rates.compute_rates before ``buffers``, the halo) of
     the last of ``steps`` steps of scene ``name`` built with this tree's fsi; arrays copied."""
-    import numpy as np
-
-    from fluid_sph import rates
     from fsi.api import build_scene
     from fsi.cli import _parse_sets
 
     fluid = build_scene(name, **_parse_sets(sets), snapshot_times="none").fluid
+    entries, args, halo = _last_rates_call(fluid, steps, f"--scene {name}")
+    desc = f"scene {name} {' '.join(sets)}: {entries}, {fluid.n_fluid} fluid particles"
+    return desc, args, halo
+
+
+def _last_rates_call(fluid, steps: int, what: str):
+    """("N entries", the arguments of rates.compute_rates before ``buffers`` (arrays
+    copied), the halo) of the last call in ``steps`` steps of the solver ``fluid``."""
+    import numpy as np
+
+    from fluid_sph import rates
+
     seen = {}
     compute_rates = rates.compute_rates
 
@@ -109,11 +140,30 @@ def scene_rates_args(name: str, sets: list[str], steps: int):
     finally:
         rates.compute_rates = compute_rates
     if "args" not in seen:
-        raise SystemExit(f"--scene {name}: its fluid solver made no rates.compute_rates call")
+        raise SystemExit(f"{what}: its fluid solver made no rates.compute_rates call")
     args = seen["args"]  # x ... de: the buffers and the halo are given in main
     n = args[before.index("pos_src")].shape[0]
-    desc = f"scene {name} {' '.join(sets)}: {n} entries, {fluid.n_fluid} fluid particles"
-    return desc, args, seen["halo"]
+    return f"{n} entries", args, seen["halo"]
+
+
+def rank_rates_args(rank: int, dp: float, t_start: float, steps: int, threads: int):
+    """As scene_rates_args, for rank ``rank`` of the 3D dam break split over 2 ranks in one
+    process (``bench_mpi.split_in_one_process``, from its start state at ``t_start``)."""
+    import types
+
+    import bench_mpi
+
+    from fluid_sph.distributed import BOUNDARY_WEIGHT
+
+    start = bench_mpi.start_state(types.SimpleNamespace(dp=dp, t_start=t_start))
+    full, cut, ranks = bench_mpi.split_in_one_process(dp, start, BOUNDARY_WEIGHT, threads=threads)
+    local, mine, near, _ = ranks[rank]
+    desc, args, halo = _last_rates_call(local, steps, f"--rank {rank}")
+    in_rates = 0 if halo is None else halo[0].shape[0]  # the halo rows the rates read
+    desc = (f"rank {rank} of 2 of the 3D dam break, dp {dp:g} m, cut at t = {full.time:.4f} s, "
+            f"cut at x = {cut:.4f} m: {mine.size:,} particles, {near.size:,} halo "
+            f"({in_rates:,} read by the rates), {desc}")  # fmt: skip
+    return desc, args, halo
 
 
 def load_other(root: pathlib.Path):
@@ -159,8 +209,11 @@ def main(argv=None) -> None:
             f"[1, {numba.config.NUMBA_NUM_THREADS}] (NUMBA_NUM_THREADS)"
         )
     numba.set_num_threads(threads)
-    if a.scene is not None:
-        what, sargs, halo = scene_rates_args(a.scene, a.set, a.warm_steps)
+    if a.scene is not None or a.rank is not None:
+        if a.scene is not None:
+            what, sargs, halo = scene_rates_args(a.scene, a.set, a.warm_steps)
+        else:
+            what, sargs, halo = rank_rates_args(a.rank, a.dp, a.t_start, a.warm_steps, threads)
         numba.set_num_threads(threads)  # the solver sets its own
         out = tuple(sargs[-3:])
         extra = () if halo is None else (halo,)  # another rank's halo: none in a serial run

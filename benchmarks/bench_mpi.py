@@ -420,31 +420,47 @@ def _profile(solvers, steps: int, names) -> None:
         )
 
 
-def alone(a) -> None:
-    """The ranks' work without MPI and without a second busy core (see the docstring)."""
+def split_in_one_process(dp: float, start: str | None, boundary_weight: float,
+                         threads: int = 1, bare: bool = False):  # fmt: skip
+    """The 3D dam break at ``dp`` (m) split as 2 ranks would split it, in this process:
+    (the serial solver, the cut (m), [(rank's solver, its rows (n_r,), its halo's rows
+    (h_r,), the same rank with no halo or None), ...] for ranks 0 and 1).
+
+    ``start``: a checkpoint of the serial fluid (``start_state``) to cut instead of the
+    fresh start. Each rank's solver takes a halo frozen at the cut's time, as
+    DistributedFluid would send it (every other particle within one support of its slab);
+    ``bare``: also each rank with no halo at all, whose rates lack the pairs across the cut
+    (a cost measure). Every solver runs ``threads`` Numba threads (default one: the serial
+    solver takes every core for this size)."""
     import dataclasses
 
     import fsi.api as api
     from fluid_sph.distributed import HaloBatch, _subset, balanced_cuts
     from fluid_sph.solver import FluidSolver
-    from fsi.dryrun import cpu_model
 
-    print(f"CPU: {cpu_model()}; one process, one thread; 3D dam break, dp {a.dp} m")
-    built = api.build_scene("dam-break", dim=3, dp=a.dp, t_end=10.0).fluid
-    # the serial solver on one thread too (by default it takes every core for this size)
+    built = api.build_scene("dam-break", dim=3, dp=dp, t_end=10.0).fluid
     cfg1 = dataclasses.replace(built.cfg, domain_lo=tuple(built.domain_lo),
-                               domain_hi=tuple(built.domain_hi), threads=1)  # fmt: skip
+                               domain_hi=tuple(built.domain_hi), threads=threads)  # fmt: skip
     full = FluidSolver(cfg1, built.state)
     full.c_ref = built.c_ref
-    if a.start:  # the serial fluid at --t-start, cut where the ranks would cut it there
-        full.restore_state(_load_start(a.start))
-        print(f"from t = {full.time:.4f} s")
+    if start:  # the serial fluid at --t-start, cut where the ranks would cut it there
+        full.restore_state(_load_start(start))
     full.update_eos()
     s, support = full.state, full.cfg.support
     # the cut DistributedFluid takes on 2 ranks (the same histogram, without the reductions)
-    w = np.where(s.kind == 0, 1.0, a.boundary_weight)
+    w = np.where(s.kind == 0, 1.0, boundary_weight)
     (cut,) = balanced_cuts(None, s.x[:, 0], weight=w, ranks=2)
     ax = s.x[:, 0]
+
+    def rank_solver(mine, lo, hi, halo):
+        local = FluidSolver(cfg1, _subset(s, mine))
+        local.c_ref = full.c_ref
+        if local._dry is not None:  # as DistributedFluid: the walls near a face stay in
+            local._dry.set_faces(0, lo, hi)
+        if halo is not None:
+            local.set_halo_provider(lambda *_: halo)
+        return local
+
     ranks = []
     for lo, hi in ((-np.inf, cut), (cut, np.inf)):
         mine = np.flatnonzero((ax >= lo) & (ax < hi))
@@ -454,18 +470,20 @@ def alone(a) -> None:
         halo = HaloBatch(x=s.x[near].copy(), v=s.v[near].copy(), rho=s.rho[near].copy(),
                          p=s.p[near].copy(), c=s.c[near].copy(), m=s.m[near].copy(),
                          kind=s.kind[near].copy())  # fmt: skip
-        local = FluidSolver(cfg1, _subset(s, mine))
-        local.c_ref = full.c_ref
-        if local._dry is not None:  # as DistributedFluid: the walls near a face stay in
-            local._dry.set_faces(0, lo, hi)
-        local.set_halo_provider(lambda *_, h=halo: h)  # a halo frozen at the start
-        bare = None
-        if a.halo_cost:  # the same rank with no halo: its rates lack the cut's pairs
-            bare = FluidSolver(cfg1, _subset(s, mine))
-            bare.c_ref = full.c_ref
-            if bare._dry is not None:
-                bare._dry.set_faces(0, lo, hi)
-        ranks.append((local, mine, near, bare))
+        ranks.append((rank_solver(mine, lo, hi, halo), mine, near,
+                      rank_solver(mine, lo, hi, None) if bare else None))  # fmt: skip
+    return full, cut, ranks
+
+
+def alone(a) -> None:
+    """The ranks' work without MPI and without a second busy core (see the docstring)."""
+    from fsi.dryrun import cpu_model
+
+    print(f"CPU: {cpu_model()}; one process, one thread; 3D dam break, dp {a.dp} m")
+    full, cut, ranks = split_in_one_process(a.dp, a.start, a.boundary_weight, bare=a.halo_cost)
+    if a.start:
+        print(f"from t = {full.time:.4f} s")
+    s, support = full.state, full.cfg.support
     serial_pairs, _ = _count_pairs(s.x, s.kind, s.n, support)
     print(f"cut at x = {cut:.4f} m (boundary weight {a.boundary_weight})")
     print(f"pairs the 3D rates evaluate (wall-wall left out): serial {serial_pairs:,}")

@@ -10,6 +10,7 @@ copy's folder must stay without a Numba cache of the script's second package. Ab
 from __future__ import annotations
 
 import pathlib
+import re
 import shutil
 import subprocess
 import sys
@@ -61,6 +62,14 @@ def test_bad_checkouts_are_refused_with_a_message(tmp_path):
     res = _run("--against", str(tmp_path), "--set", "dp=0.02")
     assert res.returncode != 0
     assert "--set is a scene parameter: give --scene too" in res.stderr
+    res = _run("--against", str(tmp_path), "--rank", "1", "--scene", "dam-break")
+    assert res.returncode != 0 and "give one" in res.stderr
+    res = _run("--against", str(tmp_path), "--dp", "0.05")
+    assert res.returncode != 0 and "give --rank too" in res.stderr
+    res = _run("--against", str(tmp_path), "--rank", "0", "--t-start", "-1")
+    assert res.returncode != 0 and "--t-start = -1.0 is outside the allowed range" in res.stderr
+    res = _run("--against", str(tmp_path), "--rank", "0", "--dp", "1")
+    assert res.returncode != 0 and "--dp = 1.0 is outside the allowed range" in res.stderr
 
 
 def test_a_scene_s_own_rates_arguments_are_timed(tmp_path):
@@ -76,5 +85,24 @@ def test_a_scene_s_own_rates_arguments_are_timed(tmp_path):
     assert res.returncode == 0, res.stderr[-2000:]
     out = res.stdout
     assert "scene dam-break dp=0.02:" in out and "fluid particles" in out, out
+    assert "(acc, drho, de): 0.0e+00 0.0e+00 0.0e+00" in out, out
+    assert "ratio other / this (per round): median" in out
+
+
+def test_a_rank_s_rates_with_its_halo_are_timed(tmp_path):
+    # --rank: rank 1 of the 3D dam break split as bench_mpi.py --alone splits it, its
+    # halo in the rates; the same rates bit for bit from a copy of this tree
+    shutil.copytree(
+        ROOT / "fluid_sph", tmp_path / "fluid_sph", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    res = _run(
+        "--against", str(tmp_path), "--rank", "1", "--dp", "0.05", "--rounds", "3",
+        "--warm-steps", "2", "--threads", "1",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    out = res.stdout
+    assert "rank 1 of 2 of the 3D dam break, dp 0.05 m" in out, out
+    halo = re.search(r"([0-9,]+) halo \(([0-9,]+) read by the rates\)", out)
+    assert halo and halo.group(1) == halo.group(2) != "0", out  # the whole halo enters
     assert "(acc, drho, de): 0.0e+00 0.0e+00 0.0e+00" in out, out
     assert "ratio other / this (per round): median" in out
