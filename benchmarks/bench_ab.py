@@ -160,8 +160,8 @@ def rank_rates_args(rank: int, dp: float, t_start: float, steps: int, threads: i
     local, mine, near, _ = ranks[rank]
     desc, args, halo = _last_rates_call(local, steps, f"--rank {rank}")
     in_rates = 0 if halo is None else halo[0].shape[0]  # the halo rows the rates read
-    desc = (f"rank {rank} of 2 of the 3D dam break, dp {dp:g} m, cut at t = {full.time:.4f} s, "
-            f"cut at x = {cut:.4f} m: {mine.size:,} particles, {near.size:,} halo "
+    desc = (f"rank {rank} of 2 of the 3D dam break, dp {dp:g} m, cut at t = {full.time:.4f} s "
+            f"and x = {cut:.4f} m: {mine.size:,} particles, {near.size:,} halo "
             f"({in_rates:,} read by the rates), {desc}")  # fmt: skip
     return desc, args, halo
 
